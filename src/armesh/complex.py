@@ -1,0 +1,139 @@
+"""Simplicial complexes of dimension <= 2: points, edges and triangles as NumPy arrays.
+
+A complex is stored in canonical form: every edge row and triangle row is sorted
+ascending, rows are unique and lexicographically ordered, and the closure holds (the
+three edges of every triangle are in `edges`). Isolated points are vertices that no edge
+uses; isolated edges are edges that no triangle uses. Any number of triangles may share
+an edge (non-manifold), and any number of components is allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+__all__ = ["SimplicialComplex", "canonical_rows", "triangle_edges"]
+
+
+def canonical_rows(rows: np.ndarray, width: int) -> np.ndarray:
+    """Sort each row, drop rows with a repeated vertex, and unique the rest."""
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1, width)
+    if len(rows) == 0:
+        return np.zeros((0, width), dtype=np.int64)
+    rows = np.sort(rows, axis=1)
+    distinct = np.all(rows[:, 1:] != rows[:, :-1], axis=1)
+    return np.unique(rows[distinct], axis=0)
+
+
+def triangle_edges(triangles: np.ndarray) -> np.ndarray:
+    """The (3T, 2) edges of sorted triangles, in triangle order: (a,b), (a,c), (b,c)."""
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    return np.stack([t[:, [0, 1]], t[:, [0, 2]], t[:, [1, 2]]], axis=1).reshape(-1, 2)
+
+
+@dataclass(frozen=True, eq=False)
+class SimplicialComplex:
+    vertices: np.ndarray  # (N, 3) float64
+    edges: np.ndarray  # (E, 2) int64, canonical, closure of triangles included
+    triangles: np.ndarray  # (T, 3) int64, canonical
+
+    @classmethod
+    def from_simplices(cls, vertices, edges=None, triangles=None) -> "SimplicialComplex":
+        """Build the canonical complex; triangle edges are added, degenerate simplices dropped."""
+        vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
+        tris = canonical_rows(np.zeros((0, 3)) if triangles is None else triangles, 3)
+        given = np.zeros((0, 2)) if edges is None else np.asarray(edges).reshape(-1, 2)
+        all_edges = canonical_rows(np.concatenate([given, triangle_edges(tris)]), 2)
+        for name, rows in (("edge", all_edges), ("triangle", tris)):
+            if len(rows) and (rows.min() < 0 or rows.max() >= len(vertices)):
+                raise ValueError(
+                    f"{name} index out of range: complex has {len(vertices)} vertices, "
+                    f"indices span {rows.min()}..{rows.max()}"
+                )
+        return cls(vertices, all_edges, tris)
+
+    # ----------------------------------------------------------------- sizes
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.edges)
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.triangles)
+
+    # ------------------------------------------------------------ incidences
+    def edge_triangle_counts(self) -> np.ndarray:
+        """Number of triangles incident to each edge, aligned with `edges`."""
+        if self.n_triangles == 0:
+            return np.zeros(self.n_edges, dtype=np.int64)
+        n = max(self.n_vertices, 1)
+        keys = self.edges[:, 0] * n + self.edges[:, 1]
+        tri_e = triangle_edges(self.triangles)
+        tri_keys = tri_e[:, 0] * n + tri_e[:, 1]
+        positions = np.searchsorted(keys, tri_keys)
+        return np.bincount(positions, minlength=self.n_edges)
+
+    def boundary_edges(self) -> np.ndarray:
+        """Edges of exactly one triangle."""
+        return self.edges[self.edge_triangle_counts() == 1]
+
+    def nonmanifold_edges(self) -> np.ndarray:
+        """Edges of three or more triangles."""
+        return self.edges[self.edge_triangle_counts() > 2]
+
+    def isolated_edges(self) -> np.ndarray:
+        """Edges of no triangle."""
+        return self.edges[self.edge_triangle_counts() == 0]
+
+    def isolated_points(self) -> np.ndarray:
+        """Indices of vertices in no edge."""
+        used = np.zeros(self.n_vertices, dtype=bool)
+        used[self.edges.ravel()] = True
+        return np.flatnonzero(~used)
+
+    def component_labels(self) -> np.ndarray:
+        """Connected-component label per vertex (edges connect, points stand alone)."""
+        n = self.n_vertices
+        if n == 0:
+            return np.zeros(0, dtype=np.int64)
+        e = self.edges
+        graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+        _, labels = connected_components(graph, directed=False)
+        return labels.astype(np.int64)
+
+    def n_components(self) -> int:
+        labels = self.component_labels()
+        return int(labels.max() + 1) if len(labels) else 0
+
+    # ------------------------------------------------------------ comparison
+    def simplex_sets(self) -> tuple[set, set]:
+        """Edges and triangles as sets of tuples, for order-free comparison."""
+        return set(map(tuple, self.edges.tolist())), set(map(tuple, self.triangles.tolist()))
+
+    def relabeled(self, new_index: np.ndarray) -> "SimplicialComplex":
+        """The same complex with vertex i renamed new_index[i] (a permutation)."""
+        new_index = np.asarray(new_index, dtype=np.int64)
+        vertices = np.empty_like(self.vertices)
+        vertices[new_index] = self.vertices
+        return SimplicialComplex.from_simplices(
+            vertices, new_index[self.edges], new_index[self.triangles]
+        )
+
+    def summary(self) -> dict:
+        return {
+            "vertices": self.n_vertices,
+            "edges": self.n_edges,
+            "triangles": self.n_triangles,
+            "components": self.n_components(),
+            "boundary_edges": len(self.boundary_edges()),
+            "nonmanifold_edges": len(self.nonmanifold_edges()),
+            "isolated_points": len(self.isolated_points()),
+            "isolated_edges": len(self.isolated_edges()),
+        }
