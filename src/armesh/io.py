@@ -175,6 +175,8 @@ def _read_obj(path):
                         edges.extend(zip(idx[:-1], idx[1:]))
                     else:
                         edges.extend((i, i) for i in idx)  # points: marked as loops
+            except MeshError:
+                raise
             except (ValueError, IndexError):
                 raise MeshError(f"{path}:{line_no}: malformed '{kind}' line: "
                                 f"{line.strip()[:80]!r}") from None

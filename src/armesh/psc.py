@@ -251,6 +251,13 @@ class PSC:
             return _read_libpsc(path)
         raise PSCError(f"{path}: unknown PSC format (use .psc.jsonl or .psc)")
 
+    def raw_tokens(self) -> int:
+        """Base tokens of the paper's layout: 10 per split plus one per star edge and triangle."""
+        return sum(9 + len(split.topo) for split in self.splits)
+
+    def raw_tokens_per_vertex(self) -> float:
+        return self.raw_tokens() / self.n_vertices
+
     def validate(self) -> None:
         """Replay every split with all checks; raises PSCError naming the first bad one."""
         self.replay()

@@ -1,0 +1,195 @@
+"""The `armesh` command line. Errors print one line and exit with status 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+class CLIError(Exception):
+    """A problem with the user's input, reported without a traceback."""
+
+
+def _load_mesh(path, args):
+    from .io import load
+
+    return load(path, normalize=not args.no_normalize, merge_tolerance=args.merge_tolerance)
+
+
+def _settings(args):
+    from .gslim import GSlimSettings
+
+    return GSlimSettings(penalties=tuple(args.penalties), tie_break=args.tie_break)
+
+
+def _encode(path, args):
+    from .gslim import encode
+
+    sc, report = _load_mesh(path, args)
+    psc = encode(sc, _settings(args), progress=not args.quiet)
+    psc.meta["source"] = {"path": str(path), **sc.summary(), "load": report.as_dict()}
+    return sc, psc
+
+
+def cmd_encode(args):
+    sc, psc = _encode(args.mesh, args)
+    psc.save(args.output)
+    print(f"{args.mesh}: {sc.n_vertices} vertices -> {len(psc.splits)} splits -> {args.output}")
+
+
+def _check_target(args):
+    if args.vertices is None and args.ratio is None:
+        raise CLIError("give --vertices N or --ratio R")
+
+
+def cmd_lod(args):
+    from .io import save
+    from .psc import PSC
+
+    _check_target(args)
+    psc = PSC.load(args.psc)
+    sc = psc.lod(n_vertices=args.vertices, ratio=args.ratio)
+    save(args.output, sc)
+    print(f"{args.psc}: LOD with {sc.n_vertices} vertices, {sc.n_edges} edges, "
+          f"{sc.n_triangles} triangles -> {args.output}")
+
+
+def cmd_simplify(args):
+    from .gslim import simplify_to
+    from .io import save
+
+    _check_target(args)
+    sc, _ = _load_mesh(args.mesh, args)
+    target = args.vertices if args.vertices is not None else max(1, round(args.ratio * sc.n_vertices))
+    if not 1 <= target <= sc.n_vertices:
+        raise CLIError(f"--vertices must lie in [1, {sc.n_vertices}], got {target}")
+    out = simplify_to(sc, target, _settings(args), progress=not args.quiet)
+    save(args.output, out)
+    print(f"{args.mesh}: {sc.n_vertices} -> {out.n_vertices} vertices, {out.n_triangles} "
+          f"triangles -> {args.output}")
+
+
+def cmd_info(args):
+    path = Path(args.path)
+    if path.name.endswith(".psc.jsonl") or path.suffix == ".psc":
+        from .psc import PSC
+
+        psc = PSC.load(path)
+        sc = psc.lod()
+        info = {"path": str(path), "splits": len(psc.splits), **sc.summary(),
+                "raw_tokens_per_vertex": psc.raw_tokens_per_vertex()}
+    else:
+        sc, report = _load_mesh(path, args)
+        info = {"path": str(path), **sc.summary(),
+                "unreferenced_vertices_dropped": report.unreferenced_vertices,
+                "duplicate_vertices_merged": report.merged_vertices,
+                "degenerate_triangles_dropped": report.degenerate_triangles,
+                "duplicate_triangles_dropped": report.duplicate_triangles}
+    if args.json:
+        print(json.dumps(info))
+    else:
+        width = max(map(len, info))
+        for key, value in info.items():
+            print(f"{key.replace('_', ' '):<{width}}  {value}")
+
+
+def cmd_demo(args):
+    from .gslim import encode
+    from .io import save
+    from .examples import chair
+
+    out = Path(args.output)
+    sc = chair()
+    psc = encode(sc, _settings(args), progress=not args.quiet)
+    psc.meta["source"] = {"path": "armesh.examples.chair", **sc.summary()}
+    psc.save(out / "chair.psc.jsonl")
+    save(out / "chair.obj", sc)
+    for ratio in (0.0, 0.1, 0.25, 0.5, 0.75, 1.0):
+        lod = psc.lod(ratio=ratio)
+        save(out / f"chair_lod_{int(ratio * 100):03d}.obj", lod)
+        print(f"ratio {ratio:4.2f}: {lod.n_vertices:3d} vertices, {lod.n_edges:3d} edges, "
+              f"{lod.n_triangles:3d} triangles")
+    print(f"wrote {out}/chair.psc.jsonl and the LOD series chair_lod_*.obj")
+
+
+def _add_mesh_options(p):
+    p.add_argument("--no-normalize", action="store_true",
+                   help="keep the file's coordinates (default: fit into [-0.5, 0.5]^3)")
+    p.add_argument("--merge-tolerance", type=float, default=0.0,
+                   help="merge vertices closer than this (default 0: exact duplicates only)")
+
+
+def _add_gslim_options(p):
+    p.add_argument("--penalties", type=float, nargs=3, default=(0.0, 1.0, 1.0),
+                   metavar=("V", "E", "F"), help="vertex, edge, face penalties (default 0 1 1)")
+    p.add_argument("--tie-break", choices=("short-edge", "none"), default="short-edge",
+                   help="order of equal-cost collapses (default: shorter pair first)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+
+
+def _add_target(p):
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--vertices", type=int, help="vertex count of the output")
+    g.add_argument("--ratio", type=float, help="fraction of the splits (lod) or vertices (simplify)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="armesh", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("encode", help="mesh -> progressive simplicial complex (.psc.jsonl)")
+    p.add_argument("mesh")
+    p.add_argument("-o", "--output", required=True)
+    _add_mesh_options(p)
+    _add_gslim_options(p)
+    p.set_defaults(func=cmd_encode)
+
+    p = sub.add_parser("lod", help="PSC -> mesh at a level of detail")
+    p.add_argument("psc")
+    p.add_argument("-o", "--output", required=True)
+    _add_target(p)
+    p.set_defaults(func=cmd_lod)
+
+    p = sub.add_parser("simplify", help="mesh -> GSlim-simplified mesh")
+    p.add_argument("mesh")
+    p.add_argument("-o", "--output", required=True)
+    _add_target(p)
+    _add_mesh_options(p)
+    _add_gslim_options(p)
+    p.set_defaults(func=cmd_simplify)
+
+    p = sub.add_parser("info", help="statistics of a mesh or PSC file")
+    p.add_argument("path")
+    p.add_argument("--json", action="store_true")
+    _add_mesh_options(p)
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("demo", help="encode the built-in chair and write its LOD series")
+    p.add_argument("-o", "--output", default="demo_out")
+    _add_gslim_options(p)
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv=None) -> int:
+    from .io import MeshError
+    from .psc import PSCError
+
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (CLIError, MeshError, PSCError, ValueError, OSError) as exc:
+        print(f"armesh {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("armesh: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""Built-in example shapes, made here so the project runs with no data at all."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .complex import SimplicialComplex
+
+# corners of the unit cube and its 12 triangles (outward-facing)
+_CUBE_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+_CUBE_TRIANGLES = np.array([
+    [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+    [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+])
+
+
+def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangles of an axis-aligned box."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return lo + _CUBE_CORNERS * (hi - lo), _CUBE_TRIANGLES.copy()
+
+
+def union_of_parts(parts) -> SimplicialComplex:
+    """Concatenate (vertices, triangles) parts into one complex; parts may intersect."""
+    vertices, triangles, offset = [], [], 0
+    for v, t in parts:
+        vertices.append(v)
+        triangles.append(t + offset)
+        offset += len(v)
+    return SimplicialComplex.from_simplices(np.concatenate(vertices), None,
+                                            np.concatenate(triangles))
+
+
+def chair(seat_height=0.45, seat_width=0.5, seat_depth=0.5, back_height=0.5,
+          leg=0.05, seat_thickness=0.06) -> SimplicialComplex:
+    """A low-poly chair of eight boxes that touch or cross but share no vertex: seat,
+    four legs, two back posts and a back rest (8 components, 64 vertices)."""
+    w, d, h = seat_width, seat_depth, seat_height
+    parts = [box([0, h - seat_thickness, 0], [w, h, d])]
+    for x in (0, w - leg):
+        for z in (0, d - leg):
+            parts.append(box([x, 0, z], [x + leg, h - seat_thickness, z + leg]))
+    for x in (0, w - leg):
+        parts.append(box([x, h, d - leg], [x + leg, h + back_height, d]))
+    parts.append(box([0, h + back_height * 0.55, d - leg * 0.8],
+                     [w, h + back_height, d - leg * 0.2]))
+    return union_of_parts(parts)

@@ -1,0 +1,49 @@
+import ctypes
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armesh.complex import SimplicialComplex
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_MESHES = ROOT.parent / "shared" / "meshes"
+ALL_MESHES = sorted(SHARED_MESHES.glob("*.obj"))
+SMALL_MESHES = [p for p in ALL_MESHES if p.stem != "stanford-bunny"]
+
+
+def mesh_id(path):
+    return path.stem
+
+
+@pytest.fixture
+def two_triangles():
+    v = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.2]]
+    return SimplicialComplex.from_simplices(v, None, [[0, 1, 2], [1, 3, 2]])
+
+
+@pytest.fixture
+def mixed_complex():
+    """A triangle, a fan of three triangles on one edge, a wire and two points."""
+    v = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [0.5, 0.5, -1],
+         [3, 0, 0], [3, 1, 0], [5, 5, 5], [-2, 0, 1]]
+    tris = [[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 1, 5]]
+    edges = [[6, 7]]
+    sc = SimplicialComplex.from_simplices(v, edges, tris)
+    return sc
+
+
+def load_libpsc():
+    """Import libpsc (needs the system libgomp loaded globally first), or skip."""
+    try:
+        ctypes.CDLL("libgomp.so.1", mode=ctypes.RTLD_GLOBAL)
+        import libpsc
+    except (OSError, ImportError) as exc:
+        pytest.skip(f"libpsc unavailable: {exc}")
+    return libpsc
+
+
+def jittered(sc, std=1e-5, seed=42):
+    rng = np.random.RandomState(seed)
+    return SimplicialComplex(sc.vertices + rng.randn(*sc.vertices.shape) * std,
+                             sc.edges, sc.triangles)

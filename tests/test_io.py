@@ -1,0 +1,150 @@
+import numpy as np
+import pytest
+
+from armesh.complex import SimplicialComplex
+from armesh.io import MeshError, load, save
+
+from conftest import ALL_MESHES, mesh_id
+
+
+def write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_obj_points_lines_polygons_and_unreferenced(tmp_path):
+    p = write(tmp_path, "m.obj", """
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+v 5 5 5
+v 7 7 7
+v 9 9 9
+f 1 2 3 4
+l 5 6
+p 7
+""")
+    sc, report = load(p, normalize=False)
+    assert sc.n_vertices == 7
+    assert sc.simplex_sets()[1] == {(0, 1, 2), (0, 2, 3)}  # fan from the first corner
+    assert (4, 5) in sc.simplex_sets()[0]
+    assert sc.isolated_points().tolist() == [6]
+    assert report.unreferenced_vertices == 0
+
+
+def test_unreferenced_vertices_dropped_and_counted(tmp_path):
+    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 3 3 3\nf 1 2 3\n")
+    sc, report = load(p, normalize=False)
+    assert sc.n_vertices == 3 and report.unreferenced_vertices == 1
+
+
+def test_point_cloud_keeps_every_vertex(tmp_path):
+    p = write(tmp_path, "cloud.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    sc, _ = load(p, normalize=False)
+    assert sc.n_vertices == 3 and len(sc.isolated_points()) == 3 and sc.n_edges == 0
+
+
+def test_merge_exact_and_tolerance(tmp_path):
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 0 0\nv 1 1 0\nv 1.0000001 1 0\nf 1 2 3\nf 4 5 3\nf 6 5 2\n"
+    p = write(tmp_path, "m.obj", text)
+    sc, report = load(p, normalize=False)
+    assert report.merged_vertices == 1 and sc.n_vertices == 5
+    sc, report = load(p, normalize=False, merge_tolerance=1e-3)
+    assert report.merged_vertices == 2 and sc.n_vertices == 4
+    assert report.degenerate_triangles == 1
+
+
+def test_duplicate_and_degenerate_triangles(tmp_path):
+    p = write(tmp_path, "m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 3 2 1\nf 1 1 2\n")
+    sc, report = load(p, normalize=False)
+    assert sc.n_triangles == 1 and report.duplicate_triangles == 1
+    assert report.degenerate_triangles == 1
+
+
+def test_normalization_unit_cube(tmp_path):
+    p = write(tmp_path, "m.obj", "v 10 0 0\nv 14 0 0\nv 10 2 1\nf 1 2 3\n")
+    sc, report = load(p)
+    assert np.allclose(sc.vertices.min(0), [-0.5, -0.25, -0.125])
+    assert np.allclose(sc.vertices.max(0), [0.5, 0.25, 0.125])
+    assert report.scale == pytest.approx(0.25)
+
+
+def test_closure_and_counts(mixed_complex):
+    s = mixed_complex.summary()
+    assert s["triangles"] == 4 and s["edges"] == 4 * 3 - 3 + 1
+    assert s["nonmanifold_edges"] == 1 and s["boundary_edges"] == 8
+    assert s["isolated_points"] == 2 and s["isolated_edges"] == 1
+    assert s["components"] == 4
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+def test_save_load_round_trip(tmp_path, mixed_complex, suffix):
+    path = tmp_path / f"out{suffix}"
+    save(path, mixed_complex)
+    sc, _ = load(path, normalize=False)
+    if suffix == ".obj":
+        assert sc.simplex_sets() == mixed_complex.simplex_sets()
+        assert np.array_equal(sc.vertices, mixed_complex.vertices)
+    else:  # PLY holds triangles only
+        assert sc.n_triangles == 4
+
+
+def test_off_with_quads(tmp_path):
+    p = write(tmp_path, "m.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n")
+    sc, _ = load(p, normalize=False)
+    assert sc.n_triangles == 2
+
+
+def test_stl_through_trimesh(tmp_path, two_triangles):
+    import trimesh
+
+    path = tmp_path / "m.stl"
+    trimesh.Trimesh(two_triangles.vertices, two_triangles.triangles).export(path)
+    sc, _ = load(path, normalize=False)
+    assert sc.n_triangles == 2 and sc.n_vertices == 4
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("", "empty file"),
+    ("v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n", "NaN or infinite"),
+    ("v 0 0 0\nv 1 0 inf\nv 0 1 0\nf 1 2 3\n", "NaN or infinite"),
+    ("v 0 0 0\nv 1 0 0\nf 1 2 9\n", "out of range"),
+    ("v 0 0\nf 1 2 3\n", "malformed 'v' line"),
+    ("# nothing\n", "no vertices"),
+])
+def test_bad_obj(tmp_path, text, needle):
+    p = write(tmp_path, "bad.obj", text)
+    with pytest.raises(MeshError, match=needle) as info:
+        load(p)
+    assert str(p) in str(info.value)
+
+
+def test_unknown_format_and_missing(tmp_path):
+    with pytest.raises(MeshError, match="unknown mesh format"):
+        load(write(tmp_path, "m.xyz", "1 2 3"))
+    with pytest.raises(MeshError, match="no such file"):
+        load(tmp_path / "missing.obj")
+
+
+def test_truncated_off(tmp_path):
+    p = write(tmp_path, "m.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n")
+    with pytest.raises(MeshError, match="truncated"):
+        load(p)
+
+
+def test_corrupt_ply(tmp_path):
+    p = tmp_path / "m.ply"
+    p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n"
+                  b"property float x\nend_header\n\x00\x01")
+    with pytest.raises(MeshError, match=str(p)):
+        load(p)
+
+
+@pytest.mark.parametrize("path", ALL_MESHES, ids=mesh_id)
+def test_shared_meshes_load(path):
+    sc, _ = load(path)
+    assert sc.n_triangles > 0
+    assert np.isclose(np.ptp(sc.vertices, axis=0).max(), 1.0)
+    assert SimplicialComplex.from_simplices(sc.vertices, sc.edges, sc.triangles).n_edges == sc.n_edges
