@@ -126,8 +126,9 @@ def _add_mesh_options(p):
 def _add_gslim_options(p):
     p.add_argument("--penalties", type=float, nargs=3, default=(0.0, 1.0, 1.0),
                    metavar=("V", "E", "F"), help="vertex, edge, face penalties (default 0 1 1)")
-    p.add_argument("--tie-break", choices=("short-edge", "none"), default="short-edge",
-                   help="order of equal-cost collapses (default: shorter pair first)")
+    p.add_argument("--tie-break", choices=("small-star", "short-edge", "none"),
+                   default="small-star",
+                   help="order of equal-cost collapses (default: smaller stars, then shorter)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 

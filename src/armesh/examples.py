@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .complex import SimplicialComplex
+from .io import clean
 
 # corners of the unit cube and its 12 triangles (outward-facing)
 _CUBE_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
@@ -21,20 +22,24 @@ def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
 
 
 def union_of_parts(parts) -> SimplicialComplex:
-    """Concatenate (vertices, triangles) parts into one complex; parts may intersect."""
+    """Concatenate (vertices, triangles) parts into one complex; parts may intersect.
+
+    Coincident corners are merged as on loading a file, so parts that touch at a corner
+    share that vertex (a non-manifold junction, as in ShapeNet furniture)."""
     vertices, triangles, offset = [], [], 0
     for v, t in parts:
         vertices.append(v)
         triangles.append(t + offset)
         offset += len(v)
-    return SimplicialComplex.from_simplices(np.concatenate(vertices), None,
-                                            np.concatenate(triangles))
+    return clean(np.concatenate(vertices), np.zeros((0, 2), dtype=np.int64),
+                 np.concatenate(triangles))
 
 
 def chair(seat_height=0.45, seat_width=0.5, seat_depth=0.5, back_height=0.5,
           leg=0.05, seat_thickness=0.06) -> SimplicialComplex:
-    """A low-poly chair of eight boxes that touch or cross but share no vertex: seat,
-    four legs, two back posts and a back rest (8 components, 64 vertices)."""
+    """A low-poly chair of eight boxes that touch or cross: seat, four legs, two back
+    posts and a back rest. With the default sizes: 58 vertices, 96 triangles and two
+    components (legs meet the seat at shared corners; the back is a separate part)."""
     w, d, h = seat_width, seat_depth, seat_height
     parts = [box([0, h - seat_thickness, 0], [w, h, d])]
     for x in (0, w - leg):

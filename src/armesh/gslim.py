@@ -21,9 +21,11 @@ Follows the paper and libpsc (the authors' code):
   re-costed (a pair's cost depends on its two vertices only).
 
 Where libpsc breaks equal costs by memory address, we order the heap by (cost, tie
-key, pair ids), so the output is byte-identical for the same input. The default tie key
-prefers shorter pairs among costs equal up to round-off, which keeps stars (and so
-token counts) small in flat regions where every cost is zero.
+key, pair ids), so the output is byte-identical for the same input. Among costs equal
+up to round-off (flat regions, where every cost is zero), the default tie key
+("small-star") prefers pairs whose endpoint stars are small, then shorter pairs: this
+keeps stars, and so token counts, small. "short-edge" uses the length only; "none" the
+pair ids only.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ __all__ = ["GSlimSettings", "Collapse", "GSlim", "encode", "simplify_to",
            "vertex_quadrics", "edge_penalty_weights", "candidate_pairs"]
 
 INF = float("inf")
+TIE_BREAKS = ("small-star", "short-edge", "none")
 
 
 @dataclass(frozen=True)
@@ -49,15 +52,15 @@ class GSlimSettings:
     sharp_angle_deg: float = 45.0  # dihedral angle above which an edge is sharp
     flip_min_cos: float = 0.2  # postpone collapses turning a normal beyond arccos(this)
     topology_penalty: float = 1.0  # cost factor for pairs in different components
-    tie_break: str = "short-edge"  # or "none": pair ids only
+    tie_break: str = "small-star"  # or "short-edge", or "none" (pair ids only)
     tie_tolerance: float = 1e-12  # relative to diagonal^4: costs below count as equal (zero)
     joggle: bool = True  # Qhull's QJ: robust on flat, collinear, duplicate, cospherical input
 
     def __post_init__(self):
         if len(self.penalties) != 3 or any(not math.isfinite(p) or p < 0 for p in self.penalties):
             raise ValueError(f"penalties must be three finite numbers >= 0, got {self.penalties}")
-        if self.tie_break not in ("short-edge", "none"):
-            raise ValueError(f"tie_break must be 'short-edge' or 'none', got {self.tie_break!r}")
+        if self.tie_break not in TIE_BREAKS:
+            raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}")
         if self.topology_penalty < 0:
             raise ValueError("topology_penalty must be >= 0")
 
@@ -220,7 +223,7 @@ class GSlim:
         self.cand = [dict() for _ in range(n)]  # v -> {x: (child0, child1)}
         diag = float(np.linalg.norm(np.ptp(sc.vertices, axis=0))) if n > 1 else 1.0
         self.tie_tol = settings.tie_tolerance * max(diag, 1e-300) ** 4
-        self.short_edge = settings.tie_break == "short-edge"
+        self.tie_break = settings.tie_break
         self.heap = []
         for a, b in candidate_pairs(sc, settings.joggle).tolist():
             pair = (a, b)
@@ -262,8 +265,14 @@ class GSlim:
         if cost_override is not None:
             best = cost_override
         key = best if best > self.tie_tol else 0.0
-        dx, dy, dz = pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]
-        tie = dx * dx + dy * dy + dz * dz if self.short_edge else 0.0
+        if self.tie_break == "none":
+            tie = 0.0
+        else:
+            dx, dy, dz = pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]
+            tie = dx * dx + dy * dy + dz * dz
+            if self.tie_break == "small-star":  # star sizes at push time, then length
+                tie = (len(self.nbr[a]) + len(self.nbr[b]) + len(self.tris[a])
+                       + len(self.tris[b]), tie)
         return (key, tie, a, b, where, best, self.version[a], self.version[b])
 
     def _valid(self, entry) -> bool:

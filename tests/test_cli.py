@@ -1,0 +1,119 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from armesh.cli import main
+from armesh.io import load
+from armesh.psc import PSC
+
+from conftest import SHARED_MESHES
+
+SUZANNE = SHARED_MESHES / "suzanne.obj"
+
+
+def run_cli(*args):
+    """The real console entry point in a subprocess: exit code, stdout, stderr."""
+    proc = subprocess.run([sys.executable, "-m", "armesh.cli", *map(str, args)],
+                          capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_encode_lod_info_simplify(tmp_path, capsys):
+    psc_path = tmp_path / "s.psc.jsonl"
+    assert main(["encode", str(SUZANNE), "-o", str(psc_path), "-q"]) == 0
+    psc = PSC.load(psc_path)
+    assert psc.meta["source"]["path"] == str(SUZANNE) and len(psc.splits) == 504
+    out = tmp_path / "lod.obj"
+    assert main(["lod", str(psc_path), "-o", str(out), "--vertices", "50"]) == 0
+    assert load(out, normalize=False)[0].n_vertices == 50
+    assert main(["lod", str(psc_path), "-o", str(out), "--ratio", "1"]) == 0
+    full, _ = load(out, normalize=False)
+    assert full.n_triangles == load(SUZANNE)[0].n_triangles
+    simp = tmp_path / "simp.obj"
+    assert main(["simplify", str(SUZANNE), "-o", str(simp), "--vertices", "30", "-q"]) == 0
+    assert load(simp, normalize=False)[0].n_vertices == 30
+    capsys.readouterr()
+    assert main(["info", str(SUZANNE), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["vertices"] == 505 and info["duplicate_vertices_merged"] == 2
+    assert main(["info", str(psc_path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["splits"] == 504
+
+
+def test_penalties_and_no_normalize(tmp_path):
+    psc_path = tmp_path / "s.psc.jsonl"
+    assert main(["encode", str(SUZANNE), "-o", str(psc_path), "-q", "--no-normalize",
+                 "--penalties", "0", "5", "1"]) == 0
+    psc = PSC.load(psc_path)
+    assert psc.meta["gslim"]["penalties"] == [0.0, 5.0, 1.0]
+    raw, _ = load(SUZANNE, normalize=False)
+    assert np.allclose(np.sort(psc.lod().vertices, 0), np.sort(raw.vertices, 0))
+
+
+def test_demo(tmp_path):
+    code, out, err = run_cli("demo", "-o", tmp_path, "-q")
+    assert code == 0, err
+    assert (tmp_path / "chair.psc.jsonl").exists()
+    assert len(list(tmp_path.glob("chair_lod_*.obj"))) == 6
+    from armesh.examples import chair
+
+    assert load(tmp_path / "chair_lod_100.obj", normalize=False)[0].n_vertices == chair().n_vertices
+
+
+BAD_MESHES = {
+    "empty.obj": "",
+    "nan.obj": "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+    "inf.obj": "v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n",
+    "range.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
+    "truncated.off": "OFF\n3 1 0\n0 0 0\n1 0 0\n",
+    "mesh.xyz": "0 0 0\n",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_MESHES))
+@pytest.mark.parametrize("command", ["encode", "simplify", "info"])
+def test_bad_mesh_input(tmp_path, name, command):
+    path = tmp_path / name
+    path.write_text(BAD_MESHES[name])
+    out = tmp_path / ("out.psc.jsonl" if command == "encode" else "out.obj")
+    args = [command, path] + ([] if command == "info" else ["-o", out])
+    if command == "simplify":
+        args += ["--vertices", "1"]
+    code, stdout, stderr = run_cli(*args)
+    assert code != 0
+    assert "Traceback" not in stderr and str(path) in stderr
+    assert len(stderr.strip().splitlines()) == 1
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+
+def test_bad_psc_input_keeps_existing_output(tmp_path):
+    good = tmp_path / "g.psc.jsonl"
+    assert main(["encode", str(SUZANNE), "-o", str(good), "-q"]) == 0
+    lines = good.read_text().splitlines()
+    record = json.loads(lines[5])
+    record["topo"] = record["topo"] + [2]
+    bad = tmp_path / "b.psc.jsonl"
+    bad.write_text("\n".join(lines[:5] + [json.dumps(record)] + lines[6:]) + "\n")
+    out = tmp_path / "out.obj"
+    out.write_text("previous result\n")
+    code, _, stderr = run_cli("lod", bad, "-o", out, "--ratio", "1")
+    assert code != 0 and "Traceback" not in stderr and "split 4" in stderr
+    assert out.read_text() == "previous result\n"
+    truncated = tmp_path / "t.psc.jsonl"
+    truncated.write_text("\n".join(lines[:100]) + "\n")
+    code, _, stderr = run_cli("lod", truncated, "-o", out, "--ratio", "1")
+    assert code != 0 and "truncated" in stderr
+
+
+def test_missing_target_and_unknown_output(tmp_path):
+    psc_path = tmp_path / "s.psc.jsonl"
+    assert main(["encode", str(SUZANNE), "-o", str(psc_path), "-q"]) == 0
+    code, _, stderr = run_cli("lod", psc_path, "-o", tmp_path / "x.obj")
+    assert code != 0 and "--vertices" in stderr
+    code, _, stderr = run_cli("lod", psc_path, "-o", tmp_path / "x.stl", "--ratio", "1")
+    assert code != 0 and "cannot save" in stderr
+    code, _, stderr = run_cli("encode", SUZANNE, "-o", tmp_path / "x.txt")
+    assert code != 0 and "unknown PSC format" in stderr

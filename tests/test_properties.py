@@ -1,0 +1,70 @@
+"""Property tests on random complexes: every split obeys the rules, every prefix is valid."""
+
+import itertools
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from armesh.complex import SimplicialComplex, canonical_rows, triangle_edges
+from armesh.gslim import GSlim, GSlimSettings
+from armesh.psc import Replay, check_labels
+
+
+@st.composite
+def complexes(draw):
+    n = draw(st.integers(1, 12))
+    # coordinates on a coarse grid: duplicates, collinear and coplanar sets happen often
+    flat = draw(st.booleans())
+    coords = draw(st.lists(st.tuples(*[st.integers(-2, 2)] * 3), min_size=n, max_size=n))
+    v = np.array(coords, float)
+    if flat:
+        v[:, 2] = 0.0
+    triples = list(itertools.combinations(range(n), 3))
+    pairs = list(itertools.combinations(range(n), 2))
+    tris = draw(st.lists(st.sampled_from(triples), max_size=10)) if triples else []
+    edges = draw(st.lists(st.sampled_from(pairs), max_size=6)) if pairs else []
+    if draw(st.booleans()) and n >= 4:  # a non-manifold fan on edge (0, 1)
+        tris += [(0, 1, k) for k in range(2, n)]
+    return SimplicialComplex.from_simplices(v, edges or None, tris or None)
+
+
+def assert_valid(state: Replay):
+    edges = [tuple(sorted(e)) for e in state.edges]
+    tris = [tuple(sorted(t)) for t in state.triangles]
+    assert len(set(edges)) == len(edges), "duplicate edge"
+    assert len(set(tris)) == len(tris), "duplicate triangle"
+    assert all(a != b for a, b in edges), "degenerate edge"
+    assert all(len(set(t)) == 3 for t in tris), "degenerate triangle"
+    edge_set = set(edges)
+    for t in tris:
+        for e in triangle_edges(np.array([t])).tolist():
+            assert tuple(e) in edge_set, "closure broken"
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(complexes(), st.sampled_from(["small-star", "short-edge", "none"]),
+       st.sampled_from([(0.0, 1.0, 1.0), (1.0, 10.0, 1.0), (0.0, 0.0, 0.0)]))
+def test_every_prefix_is_valid_and_final_equals_input(sc, tie_break, penalties):
+    run = GSlim(sc, GSlimSettings(penalties=penalties, tie_break=tie_break))
+    run.run(1)
+    psc = run.to_psc()
+    assert len(psc.splits) == sc.n_vertices - 1
+    state = Replay(psc.root)
+    assert_valid(state)
+    for split in psc.splits:
+        _, _, edge_others, tri_others = state.star_others(split.vsid)
+        assert check_labels(split.topo, edge_others, tri_others) is None
+        state.apply(split)
+        assert_valid(state)
+    final = state.to_complex()
+    expected = sc.relabeled(run.psc_vertex_ids())
+    assert final.simplex_sets() == expected.simplex_sets()
+    assert np.abs(final.vertices - expected.vertices).max(initial=0) <= 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(complexes())
+def test_canonical_rows_idempotent(sc):
+    assert np.array_equal(canonical_rows(sc.edges, 2), sc.edges)
+    assert np.array_equal(canonical_rows(sc.triangles, 3), sc.triangles)
