@@ -15,7 +15,7 @@ from armesh.psc import _LIBPSC_LABEL
 
 from conftest import SHARED_MESHES, jittered, load_libpsc
 
-REFERENCE = GSlimSettings()  # penalties (0, 1, 1), topology penalty 1
+REFERENCE = GSlimSettings.reference()  # penalties (0, 1, 1), exact cost order
 
 
 def libpsc_splits(libpsc, sc, settings):
@@ -33,7 +33,7 @@ def libpsc_splits(libpsc, sc, settings):
 
 def coarse_jittered(name, n_vertices):
     sc, _ = load(SHARED_MESHES / f"{name}.obj")
-    sc = jittered(simplify_to(sc, n_vertices), std=1e-3)
+    sc = jittered(simplify_to(sc, n_vertices, REFERENCE), std=1e-3)
     return SimplicialComplex(sc.vertices.astype(np.float32).astype(np.float64),
                              sc.edges, sc.triangles)
 
@@ -51,7 +51,7 @@ def assert_same_sequence(ours, theirs):
 def test_split_for_split_agreement(name, penalties):
     libpsc = load_libpsc()
     sc = coarse_jittered(name, 100)
-    settings = GSlimSettings(penalties=penalties)
+    settings = GSlimSettings.reference(penalties=penalties)
     assert_same_sequence(encode(sc, settings), libpsc_splits(libpsc, sc, settings))
 
 

@@ -23,7 +23,8 @@ def _load_mesh(path, args):
 def _settings(args):
     from .gslim import GSlimSettings
 
-    return GSlimSettings(penalties=tuple(args.penalties), tie_break=args.tie_break)
+    return GSlimSettings(penalties=tuple(args.penalties), tie_break=args.tie_break,
+                         cost_bins_per_octave=args.cost_bins)
 
 
 def _encode(path, args):
@@ -129,6 +130,9 @@ def _add_gslim_options(p):
     p.add_argument("--tie-break", choices=("small-star", "short-edge", "none"),
                    default="small-star",
                    help="order of equal-cost collapses (default: smaller stars, then shorter)")
+    p.add_argument("--cost-bins", type=int, default=8, metavar="K",
+                   help="costs within one 2^(1/K) bin count as equal (default 8; 0: exact, "
+                        "libpsc's order with --tie-break none)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 

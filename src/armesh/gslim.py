@@ -20,12 +20,14 @@ Follows the paper and libpsc (the authors' code):
 - after a collapse the survivor's quadric is the sum of both, and only its pairs are
   re-costed (a pair's cost depends on its two vertices only).
 
-Where libpsc breaks equal costs by memory address, we order the heap by (cost, tie
-key, pair ids), so the output is byte-identical for the same input. Among costs equal
-up to round-off (flat regions, where every cost is zero), the default tie key
-("small-star") prefers pairs whose endpoint stars are small, then shorter pairs: this
-keeps stars, and so token counts, small. "short-edge" uses the length only; "none" the
-pair ids only.
+Where libpsc breaks equal costs by memory address, we order the heap by (cost key, tie
+key, pair ids), so the output is byte-identical for the same input. Costs equal up to
+round-off (flat regions, where every cost is zero) tie, and by default so do costs
+within one bin of 2^(1/8) (9%); among ties the default tie key ("small-star") prefers
+pairs whose endpoint stars are small, then shorter pairs. This keeps stars, and so
+token counts, small at no measurable loss of accuracy. "short-edge" uses the length
+only; "none" the pair ids only. `GSlimSettings.reference()` (exact costs, pair ids) is
+the setting in which our sequence equals libpsc's wherever its costs are well separated.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class GSlimSettings:
     topology_penalty: float = 1.0  # cost factor for pairs in different components
     tie_break: str = "small-star"  # or "short-edge", or "none" (pair ids only)
     tie_tolerance: float = 1e-12  # relative to diagonal^4: costs below count as equal (zero)
+    cost_bins_per_octave: int = 8  # costs in one 2^(1/8) bin tie (0: exact comparison)
     joggle: bool = True  # Qhull's QJ: robust on flat, collinear, duplicate, cospherical input
 
     def __post_init__(self):
@@ -63,6 +66,13 @@ class GSlimSettings:
             raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}")
         if self.topology_penalty < 0:
             raise ValueError("topology_penalty must be >= 0")
+        if self.cost_bins_per_octave < 0:
+            raise ValueError("cost_bins_per_octave must be >= 0")
+
+    @classmethod
+    def reference(cls, **overrides) -> "GSlimSettings":
+        """libpsc's setting: exact cost order, ties by pair ids only."""
+        return cls(**{"tie_break": "none", "cost_bins_per_octave": 0, **overrides})
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -224,6 +234,7 @@ class GSlim:
         diag = float(np.linalg.norm(np.ptp(sc.vertices, axis=0))) if n > 1 else 1.0
         self.tie_tol = settings.tie_tolerance * max(diag, 1e-300) ** 4
         self.tie_break = settings.tie_break
+        self.cost_bins = settings.cost_bins_per_octave
         self.heap = []
         for a, b in candidate_pairs(sc, settings.joggle).tolist():
             pair = (a, b)
@@ -264,7 +275,12 @@ class GSlim:
             best *= self.settings.topology_penalty
         if cost_override is not None:
             best = cost_override
-        key = best if best > self.tie_tol else 0.0
+        if best <= self.tie_tol:
+            key = -INF
+        elif self.cost_bins and best != INF:
+            key = math.floor(math.log2(best) * self.cost_bins)
+        else:
+            key = best
         if self.tie_break == "none":
             tie = 0.0
         else:
@@ -443,13 +459,14 @@ class GSlim:
         splits = []
         for col in reversed(self.collapses):
             s = int(psc_id[col.s])
-            _, _, edge_others, tri_others = state.star_others(s)
+            star = state.star_others(s)
+            _, _, edge_others, tri_others = star
             topo = [col.vertex_label]
             topo += [col.edge_labels[input_id[a]] for a in edge_others]
             topo += [col.triangle_labels[_sorted2(input_id[a], input_id[b])]
                      for a, b in tri_others]
             split = Split(s, col.midpoint, col.offset, tuple(topo))
-            state.apply(split, check=False)
+            state.apply(split, check=False, star=star)
             splits.append(split)
         return PSC(tuple(root), splits, {"gslim": self.settings.as_dict()})
 

@@ -108,13 +108,11 @@ class Replay:
     def star_others(self, v: int):
         """Star ids plus, per edge, its far vertex and, per triangle, its far pair."""
         edge_ids, tri_ids = self.star(v)
-        edge_others = [self._other(self.edges[e], v)[0] for e in edge_ids]
-        tri_others = [tuple(self._other(self.triangles[f], v)) for f in tri_ids]
+        edges, triangles = self.edges, self.triangles
+        edge_others = [b if a == v else a for a, b in map(edges.__getitem__, edge_ids)]
+        tri_others = [(b, c) if a == v else ((a, c) if b == v else (a, b))
+                      for a, b, c in map(triangles.__getitem__, tri_ids)]
         return edge_ids, tri_ids, edge_others, tri_others
-
-    @staticmethod
-    def _other(simplex, v):
-        return [u for u in simplex if u != v]
 
     def _add_edge(self, u, v):
         self.vertex_edges[u].add(len(self.edges))
@@ -127,11 +125,12 @@ class Replay:
             self.vertex_triangles[x].add(fid)
         self.triangles.append([u, v, w])
 
-    def apply(self, split: Split, check: bool = True) -> None:
+    def apply(self, split: Split, check: bool = True, star=None) -> None:
+        """Split `split.vsid`; `star` may pass its `star_others` when already known."""
         s, t = split.vsid, self.n_vertices
         if not 0 <= s < t:
             raise PSCError(f"vsid {s} out of range (the complex has {t} vertices)")
-        edge_ids, tri_ids, edge_others, tri_others = self.star_others(s)
+        edge_ids, tri_ids, edge_others, tri_others = star or self.star_others(s)
         if check:
             problem = check_labels(split.topo, edge_others, tri_others)
             if problem:
