@@ -4,7 +4,7 @@
 
 For each shared mesh and each fraction of its vertices, the simplified mesh is compared
 with the original by Chamfer distance (PointFlow style: mean squared nearest-neighbour
-distance both ways, summed; 20k area-sampled points each side, unit-cube coordinates)
+distance both ways, summed; 100k area-sampled points each side, unit-cube coordinates)
 and Hausdorff distance. GSlim and libpsc LODs are read from their PSCs at the same vertex
 count; QSlim is run to the triangle budget whose output vertex count is nearest.
 GSlim LODs may hold isolated edges and points: they are sampled by length, or as
@@ -21,6 +21,7 @@ from _shared import (MESHES, ROOT, chamfer_hausdorff, import_libpsc, libpsc_inpu
                      load_mesh, machine, sample_surface)
 
 FRACTIONS = (0.01, 0.02, 0.05, 0.10, 0.20, 0.50)
+N_POINTS = 100_000
 
 
 def qslim_at(sc, n_vertices):
@@ -72,17 +73,20 @@ def main():
         "# LOD accuracy: Chamfer (x1e3) and Hausdorff (x1e2) to the original",
         "",
         f"Command: `python experiments/lod_accuracy.py` on {machine()}.",
-        "Unit-cube coordinates; 20k area-sampled points per shape. Lower is better. "
-        "'ratio' = GSlim Chamfer / QSlim Chamfer.",
+        "Unit-cube coordinates; 100k area-sampled points per shape. Lower is better. "
+        "'ratio' = GSlim Chamfer / QSlim Chamfer. 'floor' = Chamfer between two samplings "
+        "of the original itself (the sampling noise every figure includes).",
         "",
-        "| mesh | % vertices | n | GSlim CD | QSlim CD (n) | libpsc CD | ratio | "
+        "| mesh | % vertices | n | GSlim CD | QSlim CD (n) | libpsc CD | ratio | floor | "
         "GSlim HD | QSlim HD | libpsc HD |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     summary = []
     for name in args.meshes:
         sc = load_mesh(name)
-        reference = sample_surface(sc.vertices, sc.edges, sc.triangles, seed=1)
+        reference = sample_surface(sc.vertices, sc.edges, sc.triangles, n=N_POINTS, seed=1)
+        floor, _ = chamfer_hausdorff(
+            sample_surface(sc.vertices, sc.edges, sc.triangles, n=N_POINTS, seed=2), reference)
         psc = encode(sc)
         counts = [max(4, round(f * sc.n_vertices)) for f in args.fractions]
         ref_lods = {}
@@ -91,12 +95,14 @@ def main():
         for fraction, n in zip(args.fractions, counts):
             lod = psc.lod(n_vertices=n)
             g_cd, g_hd = chamfer_hausdorff(
-                sample_surface(lod.vertices, lod.isolated_edges(), lod.triangles), reference)
+                sample_surface(lod.vertices, lod.isolated_edges(), lod.triangles, n=N_POINTS),
+                reference)
             qv, qf, qn = qslim_at(sc, n)
-            q_cd, q_hd = chamfer_hausdorff(sample_surface(qv, np.zeros((0, 2), int), qf), reference)
+            q_cd, q_hd = chamfer_hausdorff(
+                sample_surface(qv, np.zeros((0, 2), int), qf, n=N_POINTS), reference)
             if n in ref_lods:
                 v, e, f = ref_lods[n]
-                l_cd, l_hd = chamfer_hausdorff(sample_surface(v, e, f), reference)
+                l_cd, l_hd = chamfer_hausdorff(sample_surface(v, e, f, n=N_POINTS), reference)
                 lib = (f"{l_cd * 1e3:.3f}", f"{l_hd * 1e2:.2f}")
             else:
                 lib = ("-", "-")
@@ -104,7 +110,7 @@ def main():
             if fraction == 0.10:
                 summary.append((name, ratio))
             lines.append(f"| {name} | {fraction * 100:g} | {n} | {g_cd * 1e3:.3f} | "
-                         f"{q_cd * 1e3:.3f} ({qn}) | {lib[0]} | {ratio:.2f} | "
+                         f"{q_cd * 1e3:.3f} ({qn}) | {lib[0]} | {ratio:.2f} | {floor * 1e3:.3f} | "
                          f"{g_hd * 1e2:.2f} | {q_hd * 1e2:.2f} | {lib[1]} |")
             print(lines[-1], flush=True)
     lines += ["", "Chamfer ratio GSlim / QSlim at 10% of the vertices: "

@@ -148,3 +148,13 @@ def test_shared_meshes_load(path):
     assert sc.n_triangles > 0
     assert np.isclose(np.ptp(sc.vertices, axis=0).max(), 1.0)
     assert SimplicialComplex.from_simplices(sc.vertices, sc.edges, sc.triangles).n_edges == sc.n_edges
+
+
+def test_glb_through_trimesh(tmp_path, two_triangles):
+    import trimesh
+
+    path = tmp_path / "m.glb"
+    trimesh.Trimesh(two_triangles.vertices, two_triangles.triangles).export(path)
+    sc, _ = load(path, normalize=False)
+    assert sc.n_triangles == 2 and np.allclose(np.sort(sc.vertices, 0),
+                                               np.sort(two_triangles.vertices, 0), atol=1e-6)

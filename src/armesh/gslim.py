@@ -503,25 +503,26 @@ def _replace3(tri, old, new):
 
 
 # ------------------------------------------------------------- front ends
-def _progress_bar(total, progress, desc):
-    if not progress or total < 2000:
-        return None
-    from tqdm import tqdm
+def _run(sc: SimplicialComplex, settings: GSlimSettings, stop_at: int, progress: bool) -> GSlim:
+    run = GSlim(sc, settings)
+    bar = None
+    if progress and sc.n_vertices - stop_at >= 2000:
+        from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="collapse", mininterval=0.5, leave=False)
+        bar = tqdm(total=sc.n_vertices - stop_at, desc="GSlim", unit="collapse",
+                   mininterval=0.5, leave=False)
+    try:
+        run.run(stop_at, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    return run
 
 
 def encode(sc: SimplicialComplex, settings: GSlimSettings = GSlimSettings(),
            progress: bool = False) -> PSC:
     """Simplify to one vertex and return the PSC that rebuilds `sc`."""
-    run = GSlim(sc, settings)
-    bar = _progress_bar(sc.n_vertices - 1, progress, "GSlim")
-    try:
-        run.run(1, bar)
-    finally:
-        if bar is not None:
-            bar.close()
-    return run.to_psc()
+    return _run(sc, settings, 1, progress).to_psc()
 
 
 def simplify_to(sc: SimplicialComplex, n_vertices: int,
@@ -529,11 +530,4 @@ def simplify_to(sc: SimplicialComplex, n_vertices: int,
     """GSlim's complex when `n_vertices` remain (vertices kept in input order)."""
     if not 1 <= n_vertices <= sc.n_vertices:
         raise ValueError(f"n_vertices must lie in [1, {sc.n_vertices}], got {n_vertices}")
-    run = GSlim(sc, settings)
-    bar = _progress_bar(sc.n_vertices - n_vertices, progress, "GSlim")
-    try:
-        run.run(n_vertices, bar)
-    finally:
-        if bar is not None:
-            bar.close()
-    return run.current_complex()[0]
+    return _run(sc, settings, n_vertices, progress).current_complex()[0]
