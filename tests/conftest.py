@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armesh.complex import SimplicialComplex
+from armesh.complex import SimplicialComplex, triangle_edges
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_MESHES = ROOT.parent / "shared" / "meshes"
@@ -47,3 +47,17 @@ def jittered(sc, std=1e-5, seed=42):
     rng = np.random.RandomState(seed)
     return SimplicialComplex(sc.vertices + rng.randn(*sc.vertices.shape) * std,
                              sc.edges, sc.triangles)
+
+
+def assert_valid(state):
+    """A Replay state is a valid complex: unique, non-degenerate simplices, closure."""
+    edges = [tuple(sorted(e)) for e in state.edges]
+    tris = [tuple(sorted(t)) for t in state.triangles]
+    assert len(set(edges)) == len(edges), "duplicate edge"
+    assert len(set(tris)) == len(tris), "duplicate triangle"
+    assert all(a != b for a, b in edges), "degenerate edge"
+    assert all(len(set(t)) == 3 for t in tris), "degenerate triangle"
+    edge_set = set(edges)
+    for t in tris:
+        for e in triangle_edges(np.array([t])).tolist():
+            assert tuple(e) in edge_set, "closure broken"

@@ -10,6 +10,8 @@ from armesh.complex import SimplicialComplex, canonical_rows, triangle_edges
 from armesh.gslim import GSlim, GSlimSettings
 from armesh.psc import Replay, check_labels
 
+from conftest import assert_valid
+
 
 @st.composite
 def complexes(draw):
@@ -27,19 +29,6 @@ def complexes(draw):
     if draw(st.booleans()) and n >= 4:  # a non-manifold fan on edge (0, 1)
         tris += [(0, 1, k) for k in range(2, n)]
     return SimplicialComplex.from_simplices(v, edges or None, tris or None)
-
-
-def assert_valid(state: Replay):
-    edges = [tuple(sorted(e)) for e in state.edges]
-    tris = [tuple(sorted(t)) for t in state.triangles]
-    assert len(set(edges)) == len(edges), "duplicate edge"
-    assert len(set(tris)) == len(tris), "duplicate triangle"
-    assert all(a != b for a, b in edges), "degenerate edge"
-    assert all(len(set(t)) == 3 for t in tris), "degenerate triangle"
-    edge_set = set(edges)
-    for t in tris:
-        for e in triangle_edges(np.array([t])).tolist():
-            assert tuple(e) in edge_set, "closure broken"
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -125,8 +125,10 @@ class Replay:
             self.vertex_triangles[x].add(fid)
         self.triangles.append([u, v, w])
 
-    def apply(self, split: Split, check: bool = True, star=None) -> None:
-        """Split `split.vsid`; `star` may pass its `star_others` when already known."""
+    def apply(self, split: Split, check: bool = True, star=None, undo: list | None = None):
+        """Split `split.vsid`; `star` may pass its `star_others` when already known.
+
+        With `undo` (a list), the record `undo_last` needs is appended to it."""
         s, t = split.vsid, self.n_vertices
         if not 0 <= s < t:
             raise PSCError(f"vsid {s} out of range (the complex has {t} vertices)")
@@ -137,6 +139,10 @@ class Replay:
                 raise PSCError(f"split of vertex {s}: {problem}")
         topo = split.topo
         ps, d = self.positions[s], split.offset
+        moved_edges, moved_triangles = [], []
+        if undo is not None:
+            undo.append((s, ps, len(self.edges), len(self.triangles), moved_edges,
+                         moved_triangles))
         self.positions.append([ps[0] + d[0], ps[1] + d[1], ps[2] + d[2]])
         if split.midpoint:
             self.positions[s] = [ps[0] - d[0], ps[1] - d[1], ps[2] - d[2]]
@@ -147,6 +153,7 @@ class Replay:
         for k, (e, a) in enumerate(zip(edge_ids, edge_others)):
             lab = topo[1 + k]
             if lab == E1:
+                moved_edges.append((e, self.edges[e]))
                 self.edges[e] = [t, a]
                 self.vertex_edges[s].discard(e)
                 self.vertex_edges[t].add(e)
@@ -158,11 +165,33 @@ class Replay:
         for k, (f, (a, b)) in enumerate(zip(tri_ids, tri_others)):
             lab = topo[base + k]
             if lab == F1:
+                moved_triangles.append((f, self.triangles[f]))
                 self.triangles[f] = [t, a, b]
                 self.vertex_triangles[s].discard(f)
                 self.vertex_triangles[t].add(f)
             elif lab == F2:
                 self._add_triangle(t, a, b)
+
+    def undo_last(self, record) -> None:
+        """Revert the split that appended `record` (splits are undone last first)."""
+        s, ps, n_edges, n_triangles, moved_edges, moved_triangles = record
+        for e in range(n_edges, len(self.edges)):
+            for v in self.edges[e]:
+                self.vertex_edges[v].discard(e)
+        for f in range(n_triangles, len(self.triangles)):
+            for v in self.triangles[f]:
+                self.vertex_triangles[v].discard(f)
+        del self.edges[n_edges:], self.triangles[n_triangles:]
+        for e, old in moved_edges:
+            self.edges[e] = old
+            self.vertex_edges[s].add(e)
+        for f, old in moved_triangles:
+            self.triangles[f] = old
+            self.vertex_triangles[s].add(f)
+        self.positions.pop()
+        self.positions[s] = ps
+        self.vertex_edges.pop()
+        self.vertex_triangles.pop()
 
     def to_complex(self) -> SimplicialComplex:
         return SimplicialComplex.from_simplices(

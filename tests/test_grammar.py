@@ -1,0 +1,113 @@
+import numpy as np
+import pytest
+
+from armesh.gslim import encode, simplify_to
+from armesh.grammar import Grammar, VocabularyTrie
+from armesh.io import load
+from armesh.tokens import BOS, CATEGORY0, EOS, TokenError, decode_tokens, encode_psc
+
+from conftest import SHARED_MESHES, assert_valid
+
+
+def random_walk(rng, n_splits, n_categories=0):
+    """Uniform over allowed tokens; EOS only once n_splits splits are done."""
+    grammar = Grammar(n_categories)
+    tokens, boundaries = [], []
+    while not grammar.done:
+        allowed = grammar.allowed()
+        if grammar.at_boundary:
+            boundaries.append(len(tokens))
+            allowed = [EOS] if len(grammar.splits) >= n_splits else allowed[:-1]
+        token = allowed[int(rng.integers(len(allowed)))]
+        grammar.push(token)
+        tokens.append(token)
+    return np.array(tokens), boundaries, grammar
+
+
+def test_thousand_random_walks_decode_to_valid_complexes():
+    rng = np.random.default_rng(1234)
+    for walk in range(1000):
+        tokens, boundaries, grammar = random_walk(rng, int(rng.integers(0, 25)))
+        psc = decode_tokens(tokens)
+        assert len(psc.splits) == len(grammar.splits)
+        for state in psc.iter_lods():  # every prefix at a split boundary
+            assert_valid(state)
+        if walk % 100 == 0:  # a prefix cut at a boundary, closed with EOS, decodes too
+            cut = boundaries[len(boundaries) // 2]
+            decode_tokens(np.concatenate([tokens[:cut], [EOS]]))
+
+
+def test_allowed_matches_accepts():
+    rng = np.random.default_rng(7)
+    grammar = Grammar(n_categories=3)
+    while not grammar.done:
+        allowed = set(grammar.allowed())
+        assert allowed == {t for t in range(grammar.vocab_size) if grammar.accepts(t)}
+        options = sorted(allowed - {EOS}) if len(grammar.splits) < 12 else sorted(allowed)
+        if grammar.at_boundary and len(grammar.splits) >= 12:
+            options = [EOS]
+        grammar.push(options[int(rng.integers(len(options)))])
+
+
+def test_category_required_when_conditioned():
+    grammar = Grammar(n_categories=2)
+    grammar.push(BOS)
+    assert grammar.allowed() == [CATEGORY0, CATEGORY0 + 1]
+    with pytest.raises(TokenError, match="expected category"):
+        grammar.push(300)
+
+
+def test_rollback_restores_state_exactly():
+    sc, _ = load(SHARED_MESHES / "suzanne.obj")
+    tokens, _ = encode_psc(encode(simplify_to(sc, 80)))
+    grammar = Grammar()
+    marks = {}
+    for i, token in enumerate(tokens.tolist()):
+        if i % 37 == 0:
+            marks[i] = (grammar.snapshot(), grammar.allowed(), len(grammar.splits),
+                        None if grammar.replay is None else
+                        (list(map(list, grammar.replay.edges)), list(map(list, grammar.replay.triangles)),
+                         [list(p) for p in grammar.replay.positions]))
+        grammar.push(token)
+    for i in sorted(marks, reverse=True):
+        handle, allowed, n_splits, replay = marks[i]
+        grammar.rollback(handle)
+        assert grammar.allowed() == allowed and len(grammar.splits) == n_splits
+        if replay is not None:
+            assert [list(e) for e in grammar.replay.edges] == replay[0]
+            assert [list(t) for t in grammar.replay.triangles] == replay[1]
+            assert [list(p) for p in grammar.replay.positions] == replay[2]
+    for token in tokens.tolist():  # and it can go forward again
+        grammar.push(token)
+    assert grammar.done
+
+
+def test_vertex_limit():
+    grammar = Grammar(max_vertices=2)
+    tokens, _ = encode_psc(encode(simplify_to(load(SHARED_MESHES / "woody.obj")[0], 2)))
+    for token in tokens[:-1].tolist():
+        grammar.push(token)
+    assert grammar.allowed() == [EOS]
+
+
+def test_trie_mask_matches_stepping_each_entry():
+    rng = np.random.default_rng(3)
+    # a toy vocabulary: single base tokens plus random runs cut from real sequences
+    sc, _ = load(SHARED_MESHES / "suzanne.obj")
+    tokens, segments = encode_psc(encode(simplify_to(sc, 60)))
+    expansions = [(t,) for t in range(CATEGORY0)]
+    for _ in range(400):
+        a, b = segments[int(rng.integers(len(segments)))]
+        i = int(rng.integers(a, b))
+        j = int(rng.integers(i + 1, min(b, i + 6) + 1))
+        expansions.append(tuple(tokens[i:j].tolist()))
+    trie = VocabularyTrie(expansions)
+    grammar = Grammar()
+    for position, token in enumerate(tokens.tolist()):
+        if position % 5 == 0:
+            mask = trie.mask(grammar)
+            handle = grammar.snapshot()
+            for vocab_id, run in enumerate(expansions):
+                assert mask[vocab_id] == grammar.push_run(run), (position, run)
+                grammar.rollback(handle)
+        grammar.push(token)
