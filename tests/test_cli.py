@@ -117,3 +117,32 @@ def test_missing_target_and_unknown_output(tmp_path):
     assert code != 0 and "cannot save" in stderr
     code, _, stderr = run_cli("encode", SUZANNE, "-o", tmp_path / "x.txt")
     assert code != 0 and "unknown PSC format" in stderr
+
+
+def test_tokenize_detokenize_and_bpe_train(tmp_path):
+    folder = tmp_path / "shapes"
+    folder.mkdir()
+    from armesh.gslim import simplify_to
+    from armesh.io import save
+
+    for name in ("suzanne", "woody"):
+        save(folder / f"{name}.obj", simplify_to(load(SHARED_MESHES / f"{name}.obj")[0], 120))
+    bpe = tmp_path / "bpe.json"
+    code, out, err = run_cli("bpe", "train", folder, "-o", bpe, "--vocab-size", "700", "-q")
+    assert code == 0, err
+    assert "compression" in out and bpe.exists()
+    ids = tmp_path / "ids.npy"
+    code, out, err = run_cli("tokenize", folder / "woody.obj", "--bpe", bpe, "-o", ids, "-q")
+    assert code == 0, err
+    counts = dict(line.rsplit(None, 1) for line in out.strip().splitlines())
+    assert int(counts["bpe tokens"]) < int(counts["base tokens"])
+    mesh = tmp_path / "back.obj"
+    code, _, err = run_cli("detokenize", ids, "--bpe", bpe, "-o", mesh)
+    assert code == 0, err
+    back, _ = load(mesh, normalize=False)
+    original, _ = load(folder / "woody.obj")
+    assert back.n_vertices == original.n_vertices and back.n_triangles == original.n_triangles
+    code, _, err = run_cli("detokenize", ids, "-o", mesh)  # BPE ids read as base tokens
+    assert code != 0 and "Traceback" not in err
+    code, _, err = run_cli("detokenize", ids, "--bpe", tmp_path / "missing.json", "-o", mesh)
+    assert code != 0 and "missing.json" in err and "Traceback" not in err

@@ -111,3 +111,28 @@ def test_trie_mask_matches_stepping_each_entry():
                 assert mask[vocab_id] == grammar.push_run(run), (position, run)
                 grammar.rollback(handle)
         grammar.push(token)
+
+
+def test_bpe_level_mask_agrees_with_stepping_base_grammar():
+    from armesh.bpe import BPETokenizer
+    from armesh.tokens import split_segments
+
+    sc, _ = load(SHARED_MESHES / "beetle.obj")
+    seqs = [split_segments(*encode_psc(encode(simplify_to(sc, n)))) for n in (60, 90, 120)]
+    bpe = BPETokenizer.train(seqs, vocab_size=1200)
+    trie = VocabularyTrie(bpe.expansions)
+    tokens, segments = encode_psc(encode(simplify_to(sc, 75)))
+    ids = bpe.encode(tokens, segments).tolist()
+    grammar = Grammar()
+    grammar.push(BOS)
+    for step, vocab_id in enumerate(ids[1:-1]):
+        if step % 7 == 0:
+            mask = trie.mask(grammar)
+            handle = grammar.snapshot()
+            for entry, run in enumerate(bpe.expansions):
+                assert mask[entry] == grammar.push_run(run)
+                grammar.rollback(handle)
+            assert mask[vocab_id]
+        assert grammar.first_valid([vocab_id], bpe.expansions) == vocab_id
+    grammar.push(EOS)
+    assert grammar.done
