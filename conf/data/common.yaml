@@ -1,0 +1,13 @@
+# settings shared by every data source
+categories: [chair, table, bench, lamp]
+filter_categories: null      # train on these categories only (fine-tuning)
+penalties: [0.0, 1.0, 1.0]   # GSlim VEF penalties
+n_augment: 4
+val_fraction: 0.05
+vocab_size: 16384
+max_tokens: 8192             # longer sequences are dropped and counted
+conditional: true            # a category token after BOS
+context: 8192                # tokens per packed row; must cover the longest sequence
+rows_per_batch: 1
+num_workers: 0
+preprocess_workers: 2

@@ -1,0 +1,7 @@
+# the paper's model: 12 layers, width 768, 12 heads
+n_layer: 12
+n_head: 12
+n_embd: 768
+max_seq_len: ${data.context}
+dropout: 0.0
+attention: auto

@@ -1,0 +1,7 @@
+# for tests and smoke runs
+n_layer: 2
+n_head: 2
+n_embd: 32
+max_seq_len: ${data.context}
+dropout: 0.0
+attention: auto

@@ -1,0 +1,37 @@
+# python -m armesh.train [+experiment=NAME] [key=value ...]
+defaults:
+  - data: procedural
+  - model: small
+  - trainer: cpu
+  - logger: csv
+  - callbacks: default
+  - _self_
+
+task_name: train
+seed: 0
+ckpt_path: null          # a checkpoint to resume from ("last" resumes this run's last.ckpt)
+compile: false
+
+module:
+  lr: 1.0e-4
+  weight_decay: 0.1
+  betas: [0.9, 0.95]
+  warmup_steps: 200
+  total_steps: ${trainer.max_steps}
+  min_lr_ratio: 0.1
+  grad_clip: 1.0
+  pretrained: null       # a checkpoint whose weights start fine-tuning
+
+paths:
+  root: ${hydra:runtime.cwd}
+  cache: ${paths.root}/data/cache
+  output: ${hydra:runtime.output_dir}
+
+hydra:
+  run:
+    dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

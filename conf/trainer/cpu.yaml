@@ -1,0 +1,10 @@
+_target_: lightning.Trainer
+accelerator: cpu
+devices: 1
+precision: 32-true
+max_steps: 2000
+val_check_interval: 200
+check_val_every_n_epoch: null
+log_every_n_steps: 10
+limit_val_batches: 8
+enable_progress_bar: true

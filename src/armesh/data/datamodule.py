@@ -1,0 +1,188 @@
+"""Token shards -> shuffled, packed batches for next-token training.
+
+Shards are webdataset tars (see `preprocess`). Every (rank, worker) reader walks the
+shards in the same seeded order and keeps the samples whose running index falls to it
+(index % readers == reader), so readers see disjoint data and together all of it, for
+any number of shards, ranks and workers. Samples go through a shuffle buffer and are
+packed greedily into rows of `context` tokens: each row holds whole sequences (never a
+cut one) and a document id per token, so attention never crosses sequences; the rest
+of a row is padding (document id -1, target -100).
+"""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, IterableDataset, get_worker_info
+
+try:
+    import lightning as L
+except ImportError:  # the data code itself does not need Lightning
+    L = None
+
+from .preprocess import ShardError, verify_shards
+from .sources import DataError
+
+__all__ = ["TokenShards", "pack_rows", "ARMeshDataModule"]
+
+IGNORE = -100
+
+
+def _reader_id():
+    rank, world = 0, 1
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        rank, world = torch.distributed.get_rank(), torch.distributed.get_world_size()
+    info = get_worker_info()
+    worker, workers = (info.id, info.num_workers) if info is not None else (0, 1)
+    return rank * workers + worker, world * workers
+
+
+class TokenShards(IterableDataset):
+    """BPE id sequences of one split, optionally of some categories only."""
+
+    def __init__(self, directory, split="train", categories=None, shuffle=True, seed=0,
+                 shuffle_buffer=512):
+        self.directory = Path(directory)
+        self.split, self.shuffle, self.seed = split, shuffle, seed
+        self.categories = set(categories) if categories else None
+        self.shuffle_buffer = shuffle_buffer
+        self.epoch = 0
+        meta = verify_shards(self.directory)
+        self.urls = sorted(str(self.directory / "shards" / name) for name in meta["shards"]
+                           if name.startswith(f"{split}-"))
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def samples(self):
+        import webdataset as wds
+
+        reader, readers = _reader_id()
+        urls = list(self.urls)
+        rng = random.Random(self.seed + self.epoch)
+        if self.shuffle:
+            rng.shuffle(urls)
+        stream = wds.WebDataset(urls, shardshuffle=False, nodesplitter=None,
+                                workersplitter=None, empty_check=False).decode()
+        for index, sample in enumerate(stream):
+            if index % readers != reader:
+                continue
+            info = sample["json"]
+            if self.categories is not None and info["category"] not in self.categories:
+                continue
+            yield sample["ids.npy"]
+
+    def __iter__(self):
+        if not self.shuffle:
+            yield from self.samples()
+            return
+        reader, _ = _reader_id()
+        rng = random.Random(self.seed * 1000 + self.epoch * 100 + reader)
+        buffer = []
+        for ids in self.samples():
+            buffer.append(ids)
+            if len(buffer) >= self.shuffle_buffer:
+                yield buffer.pop(rng.randrange(len(buffer)))
+        rng.shuffle(buffer)
+        yield from buffer
+
+
+def pack_rows(sequences, context: int, rows: int):
+    """Greedy packing of whole sequences into `rows` x `context` token batches.
+
+    Yields dicts of LongTensors: idx (input), targets (next token, -100 where none),
+    doc_ids (document per position, -1 on padding)."""
+    idx = np.zeros((rows, context), dtype=np.int64)
+    tgt = np.full((rows, context), IGNORE, dtype=np.int64)
+    doc = np.full((rows, context), -1, dtype=np.int64)
+    row, col, n_docs = 0, 0, 0
+
+    def batch():
+        return {"idx": torch.from_numpy(idx.copy()), "targets": torch.from_numpy(tgt.copy()),
+                "doc_ids": torch.from_numpy(doc.copy())}
+
+    for seq in sequences:
+        n = len(seq) - 1  # a sequence of n + 1 tokens gives n predictions
+        if n < 1:
+            continue
+        if n > context:
+            raise DataError(f"a sequence of {n + 1} tokens exceeds the context {context}: "
+                            "raise model.max_seq_len / data.context or lower data.max_tokens")
+        if col + n > context:
+            row, col = row + 1, 0
+            if row == rows:
+                yield batch()
+                idx[:], tgt[:], doc[:] = 0, IGNORE, -1
+                row = 0
+        idx[row, col:col + n] = seq[:-1]
+        tgt[row, col:col + n] = seq[1:]
+        doc[row, col:col + n] = n_docs
+        n_docs += 1
+        col += n
+    if col > 0 or row > 0:
+        yield batch()
+
+
+class _Packed(IterableDataset):
+    def __init__(self, shards: TokenShards, context: int, rows: int):
+        self.shards, self.context, self.rows = shards, context, rows
+
+    def __iter__(self):
+        yield from pack_rows(self.shards, self.context, self.rows)
+
+
+_Base = L.LightningDataModule if L is not None else object
+
+
+class ARMeshDataModule(_Base):
+    """Builds (or reuses) the token cache, then streams packed batches."""
+
+    def __init__(self, source, preprocess_settings, cache_root="data/cache", context=4096,
+                 rows_per_batch=4, num_workers=0, categories=None, preprocess_workers=1,
+                 seed=0):
+        super().__init__()
+        self.source, self.settings = source, preprocess_settings
+        self.cache_root, self.context, self.rows = cache_root, context, rows_per_batch
+        self.num_workers, self.categories = num_workers, categories
+        self.preprocess_workers, self.seed = preprocess_workers, seed
+        self.directory = None
+        self.meta = None
+
+    def prepare_data(self):
+        from .preprocess import preprocess
+
+        self.directory = preprocess(self.source(), self.cache_root, self.settings,
+                                    workers=self.preprocess_workers)
+
+    def setup(self, stage=None):
+        from .preprocess import cache_dir
+
+        self.directory = cache_dir(self.cache_root, self.settings)
+        try:
+            self.meta = verify_shards(self.directory)
+        except ShardError as exc:
+            raise DataError(f"{exc} (run prepare_data first)") from None
+        if self.meta["longest_sequence"] - 1 > self.context:
+            raise DataError(f"data.context={self.context} is shorter than the longest "
+                            f"sequence ({self.meta['longest_sequence']} tokens)")
+
+    @property
+    def vocab_size(self) -> int:
+        return self.meta["vocab_size"]
+
+    def _loader(self, split, shuffle):
+        shards = TokenShards(self.directory, split, self.categories, shuffle=shuffle,
+                             seed=self.seed)
+        if self.trainer is not None:
+            shards.set_epoch(self.trainer.current_epoch)
+        return DataLoader(_Packed(shards, self.context, self.rows), batch_size=None,
+                          num_workers=self.num_workers)
+
+    def train_dataloader(self):
+        return self._loader("train", True)
+
+    def val_dataloader(self):
+        return self._loader("val", False)

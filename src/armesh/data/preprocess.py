@@ -1,0 +1,260 @@
+"""Shapes -> augmented copies -> GSlim -> PSC -> base tokens -> BPE -> token shards.
+
+The cache for one setting lives in `{root}/{key}/`, `key` a hash of everything that
+changes the tokens (source, penalties, augmentation, vocabulary, context, code version),
+so different VEF penalties never share a cache and a stale cache is never reused:
+
+    meta.json              settings, counts, dropped sequences, tokenizer hash, shard hashes
+    units/unit-00042.npz   base tokens of one work unit (a chunk of shapes), atomic
+    tokenizer.json         the BPE trained on the training split
+    shards/train-00000.tar webdataset shards of BPE ids (one sample per shape copy)
+
+Stage 1 (GSlim, the expensive part) runs in worker processes, one unit at a time, and
+skips units already on disk, so an interrupted run resumes where it stopped; with
+`shard=(i, n)` a machine only does the units u with u % n == i (job arrays). Stage 2
+(BPE + shards) runs once all units exist.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import tarfile
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..io import atomic_write
+from .sources import DataError
+
+__all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
+           "verify_shards", "ShardError"]
+
+UNIT_SIZE = 16  # shapes per stage-1 work unit
+
+
+class ShardError(DataError):
+    """A cache whose files do not match its metadata (corrupt or stale)."""
+
+
+@dataclass
+class PreprocessSettings:
+    source: dict  # the source config (name and arguments), part of the cache key
+    categories: list = field(default_factory=lambda: ["chair", "table", "bench", "lamp"])
+    penalties: tuple = (0.0, 1.0, 1.0)
+    n_augment: int = 4  # augmented copies per training shape, besides the original
+    val_fraction: float = 0.05
+    vocab_size: int = 16384
+    max_tokens: int = 8192  # longer BPE sequences are dropped (and counted)
+    conditional: bool = True  # a category token after BOS
+    seed: int = 0
+    shard_size: int = 256  # samples per tar shard
+
+    def key(self) -> str:
+        blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
+                           "code_version": __version__}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def cache_dir(root, settings: PreprocessSettings) -> Path:
+    return Path(root) / settings.key()
+
+
+def augment(sc, rng):
+    """MeshGPT's recipe: per-axis scale in [0.75, 1.25], back to the unit cube, a small shift."""
+    from ..complex import SimplicialComplex
+    from ..io import normalize_unit_cube
+
+    v = normalize_unit_cube(sc.vertices * rng.uniform(0.75, 1.25, size=3))[0]
+    v = v + rng.uniform(-0.02, 0.02, size=3)
+    return SimplicialComplex(v, sc.edges, sc.triangles)
+
+
+def _is_val(name: str, fraction: float) -> bool:
+    return (zlib.crc32(name.encode()) % 10_000) < fraction * 10_000
+
+
+# ----------------------------------------------------------------- stage 1
+def _encode_unit(job):
+    """Worker: base tokens of every copy of every shape in one unit."""
+    from ..gslim import GSlimSettings, encode
+    from ..tokens import encode_psc
+
+    unit, shapes, settings = job
+    gslim = GSlimSettings(penalties=tuple(settings.penalties))
+    tokens, bounds, names, categories, splits = [], [], [], [], []
+    for name, category, sc in shapes:
+        split = "val" if _is_val(name, settings.val_fraction) else "train"
+        copies = [sc]
+        if split == "train":
+            rng = np.random.default_rng([settings.seed, zlib.crc32(name.encode())])
+            copies += [augment(sc, rng) for _ in range(settings.n_augment)]
+        cat = settings.categories.index(category) if settings.conditional else None
+        for k, copy in enumerate(copies):
+            seq, segments = encode_psc(encode(copy, gslim), category=cat)
+            tokens.append(seq)
+            bounds.append(np.asarray(segments, dtype=np.int64))
+            names.append(f"{name}#{k}")
+            categories.append(category)
+            splits.append(split)
+    return unit, dict(tokens=tokens, bounds=bounds, names=names, categories=categories,
+                      splits=splits)
+
+
+def _write_unit(path: Path, unit_data: dict) -> None:
+    lengths = np.array([len(t) for t in unit_data["tokens"]], dtype=np.int64)
+    n_bounds = np.array([len(b) for b in unit_data["bounds"]], dtype=np.int64)
+    with atomic_write(path, "wb") as f:
+        np.savez(f, tokens=np.concatenate(unit_data["tokens"]) if len(lengths) else
+                 np.zeros(0, np.int32), lengths=lengths,
+                 bounds=np.concatenate(unit_data["bounds"]) if len(lengths) else
+                 np.zeros((0, 2), np.int64), n_bounds=n_bounds,
+                 names=np.array(unit_data["names"]), categories=np.array(unit_data["categories"]),
+                 splits=np.array(unit_data["splits"]))
+
+
+def _read_unit(path: Path):
+    try:
+        with np.load(path) as z:
+            tokens = np.split(z["tokens"], np.cumsum(z["lengths"])[:-1]) if len(z["lengths"]) else []
+            bounds = np.split(z["bounds"], np.cumsum(z["n_bounds"])[:-1]) if len(z["n_bounds"]) else []
+            return list(zip(tokens, bounds, z["names"].tolist(), z["categories"].tolist(),
+                            z["splits"].tolist()))
+    except (OSError, ValueError, KeyError, zlib.error) as exc:
+        raise ShardError(f"{path}: corrupt work unit ({exc}); delete it to rebuild") from None
+
+
+# ----------------------------------------------------------------- stage 2
+def _write_shard(path: Path, samples) -> str:
+    """A webdataset tar: per sample `KEY.ids.npy` and `KEY.json`; returns its sha256."""
+    buffer = io.BytesIO()
+    with tarfile.open(fileobj=buffer, mode="w") as tar:
+        for key, ids, info in samples:
+            for suffix, payload in (("ids.npy", _npy_bytes(ids)),
+                                    ("json", json.dumps(info).encode())):
+                member = tarfile.TarInfo(f"{key}.{suffix}")
+                member.size = len(payload)
+                tar.addfile(member, io.BytesIO(payload))
+    data = buffer.getvalue()
+    with atomic_write(path, "wb") as f:
+        f.write(data)
+    return hashlib.sha256(data).hexdigest()
+
+
+def _npy_bytes(array) -> bytes:
+    out = io.BytesIO()
+    np.save(out, np.asarray(array, dtype=np.int32))
+    return out.getvalue()
+
+
+def read_meta(directory) -> dict:
+    path = Path(directory) / "meta.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+
+
+def verify_shards(directory) -> dict:
+    """Check every shard against the hashes in meta.json; raises ShardError."""
+    directory = Path(directory)
+    meta = read_meta(directory)
+    if meta.get("status") != "complete":
+        raise ShardError(f"{directory}: preprocessing did not finish (no complete meta.json)")
+    for name, digest in meta["shards"].items():
+        path = directory / "shards" / name
+        if not path.exists():
+            raise ShardError(f"{path}: shard missing")
+        if hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+            raise ShardError(f"{path}: shard corrupt (hash differs from meta.json)")
+    return meta
+
+
+def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
+               shard: tuple = (0, 1), progress: bool = True) -> Path:
+    """Build (or reuse) the cache for `settings`; returns its folder."""
+    from ..bpe import BPETokenizer
+    from ..tokens import split_segments
+
+    out = cache_dir(root, settings)
+    meta = read_meta(out)
+    if meta.get("status") == "complete":
+        try:
+            verify_shards(out)
+            return out
+        except ShardError:
+            pass  # rebuild stage 2 below; stage-1 units are reused when valid
+    (out / "units").mkdir(parents=True, exist_ok=True)
+    shapes = [(s.name, s.category, s.complex) for s in shapes]
+    if not shapes:
+        raise DataError("the data source yielded no shapes: check data.source settings")
+    units = [shapes[i:i + UNIT_SIZE] for i in range(0, len(shapes), UNIT_SIZE)]
+    index, count = shard
+    todo = [(u, units[u], settings) for u in range(len(units))
+            if u % count == index and not (out / "units" / f"unit-{u:05d}.npz").exists()]
+    _run_stage1(todo, out, workers, progress)
+    missing = [u for u in range(len(units)) if not (out / "units" / f"unit-{u:05d}.npz").exists()]
+    if missing:  # another machine's part of a job array is still running
+        return out
+    records = [r for u in range(len(units)) for r in _read_unit(out / "units" / f"unit-{u:05d}.npz")]
+    train = [split_segments(t, b.tolist()) for t, b, _, _, split in records if split == "train"]
+    bpe = BPETokenizer.train(train, vocab_size=settings.vocab_size,
+                             n_categories=len(settings.categories) if settings.conditional else 0)
+    bpe.save(out / "tokenizer.json")
+    encoded = bpe.encode_batch([(t, b.tolist()) for t, b, _, _, _ in records])
+    shards, dropped, counts, longest = {}, 0, {"train": 0, "val": 0}, 0
+    for split in ("train", "val"):
+        kept = []
+        for (t, _, name, category, s), ids in zip(records, encoded):
+            if s != split:
+                continue
+            if len(ids) > settings.max_tokens:
+                dropped += 1
+                continue
+            longest = max(longest, len(ids))
+            kept.append((f"{len(kept):07d}", ids, {"name": name, "category": category,
+                                                   "base_tokens": len(t)}))
+        counts[split] = len(kept)
+        for i in range(0, max(len(kept), 1), settings.shard_size):
+            shard_name = f"{split}-{i // settings.shard_size:05d}.tar"
+            shards[shard_name] = _write_shard(out / "shards" / shard_name,
+                                              kept[i:i + settings.shard_size])
+    meta = {"status": "complete", "settings": {**asdict(settings),
+                                               "penalties": list(settings.penalties)},
+            "key": settings.key(), "code_version": __version__, "tokenizer_sha256": bpe.sha256,
+            "vocab_size": bpe.vocab_size, "n_categories": len(settings.categories)
+            if settings.conditional else 0, "counts": counts, "dropped_too_long": dropped,
+            "longest_sequence": longest, "shards": shards}
+    with atomic_write(out / "meta.json", "w") as f:
+        json.dump(meta, f, indent=1)
+    return out
+
+
+def _run_stage1(todo, out, workers, progress):
+    if not todo:
+        return
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc="GSlim units", unit="unit")
+    if workers > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for unit, data in pool.imap_unordered(_encode_unit, todo):
+                _write_unit(out / "units" / f"unit-{unit:05d}.npz", data)
+                if bar:
+                    bar.update(1)
+    else:
+        for job in todo:
+            unit, data = _encode_unit(job)
+            _write_unit(out / "units" / f"unit-{unit:05d}.npz", data)
+            if bar:
+                bar.update(1)
+    if bar:
+        bar.close()

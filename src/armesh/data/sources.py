@@ -1,0 +1,156 @@
+"""Where training shapes come from: the procedural set, MeshGPT's ShapeNet pickle, a folder.
+
+Each source yields `Shape(name, category, complex)` records with complexes normalized to
+the unit cube. A missing or empty data path stops with one message that names the config
+key to set.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..complex import SimplicialComplex
+from ..io import MESH_SUFFIXES, MeshError, clean, load, normalize_unit_cube
+
+__all__ = ["Shape", "DataError", "procedural", "shapenet_meshgpt", "mesh_folder",
+           "simplify_to_triangles", "SHAPENET_SYNSETS"]
+
+# ShapeNetCore synset ids of the paper's fine-tuning categories (and a few common others)
+SHAPENET_SYNSETS = {
+    "03001627": "chair", "04379243": "table", "02828884": "bench", "03636649": "lamp",
+    "02871439": "bookshelf", "02933112": "cabinet", "04256520": "sofa", "02818832": "bed",
+}
+
+
+class DataError(ValueError):
+    """A data source that cannot be read; the message names the config key to fix."""
+
+
+@dataclass
+class Shape:
+    name: str
+    category: str
+    complex: SimplicialComplex
+
+
+def _normalized(sc: SimplicialComplex) -> SimplicialComplex:
+    return SimplicialComplex(normalize_unit_cube(sc.vertices)[0], sc.edges, sc.triangles)
+
+
+def procedural(n_per_category: int = 100, seed: int = 0, categories=None):
+    """The embedded default: procedural furniture (chair, table, bench, lamp)."""
+    from . import procedural as gen
+
+    wanted = tuple(categories or gen.CATEGORIES)
+    for category in wanted:
+        if category not in gen.CATEGORIES:
+            raise DataError(f"data.categories: unknown procedural category {category!r} "
+                            f"(known: {', '.join(gen.CATEGORIES)})")
+    for category in wanted:
+        for k in range(n_per_category):
+            yield Shape(f"{category}_{seed + k:05d}", category, gen.generate(category, seed + k))
+
+
+def _require_path(path, key: str) -> Path:
+    if path is None or str(path) in ("", "???"):
+        raise DataError(f"{key} is not set: give the path to the data (e.g. {key}=/data/...)")
+    path = Path(path).expanduser()
+    if not path.exists():
+        raise DataError(f"{key}={path}: no such file or folder")
+    return path
+
+
+def shapenet_meshgpt(path, split: str = "train", categories=None, key="data.source.path"):
+    """MeshGPT's preprocessed ShapeNet: a pickle of a dict (or a list of dicts) holding
+    the lists 'names', 'vertices' and 'faces' (a dict per split, or one file per split).
+    The category comes from the ShapeNet synset id at the start of each name."""
+    path = _require_path(path, key)
+    if path.is_dir():
+        candidates = sorted(path.glob(f"*{split}*.pkl")) or sorted(path.glob("*.pkl"))
+        if not candidates:
+            raise DataError(f"{key}={path}: no .pkl file in the folder")
+        path = candidates[0]
+    try:
+        with open(path, "rb") as f:
+            data = pickle.load(f)
+    except (pickle.UnpicklingError, EOFError, OSError, AttributeError) as exc:
+        raise DataError(f"{key}={path}: not a readable pickle ({exc})") from None
+    if isinstance(data, dict) and split in data:
+        data = data[split]
+    names, vertices, faces = _meshgpt_columns(data, path, key)
+    wanted = set(categories) if categories else None
+    count = 0
+    for name, v, f in zip(names, vertices, faces):
+        category = SHAPENET_SYNSETS.get(str(name)[:8], str(name).split("_")[0])
+        if wanted is not None and category not in wanted:
+            continue
+        v = np.asarray(v, dtype=np.float64).reshape(-1, 3)
+        f = np.asarray(f, dtype=np.int64)
+        triangles = np.concatenate([f[:, [0, k, k + 1]] for k in range(1, f.shape[1] - 1)]) \
+            if f.ndim == 2 and f.shape[1] >= 3 else np.zeros((0, 3), np.int64)
+        try:
+            sc = clean(v, np.zeros((0, 2), np.int64), triangles)
+        except (ValueError, IndexError) as exc:
+            raise DataError(f"{key}={path}: shape {name}: {exc}") from None
+        count += 1
+        yield Shape(str(name), category, _normalized(sc))
+    if count == 0:
+        raise DataError(f"{key}={path}: no shapes of split {split!r}"
+                        + (f" in categories {sorted(wanted)}" if wanted else ""))
+
+
+def _meshgpt_columns(data, path, key):
+    if isinstance(data, dict):
+        cols = {k.rstrip("s"): v for k, v in data.items()}
+        try:
+            return cols["name"], cols["vertice"], cols["face"]
+        except KeyError:
+            raise DataError(f"{key}={path}: expected keys names/vertices/faces, got "
+                            f"{sorted(data)[:8]}") from None
+    if isinstance(data, list) and data and isinstance(data[0], dict):
+        return ([d.get("name", str(i)) for i, d in enumerate(data)],
+                [d["vertices"] for d in data], [d["faces"] for d in data])
+    raise DataError(f"{key}={path}: unrecognized pickle layout ({type(data).__name__})")
+
+
+def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
+                categories=None, key="data.source.path"):
+    """Any folder of OBJ/PLY/OFF/STL/GLB files; the category is the first subfolder name
+    (ShapeNetCore and Thingi10K layouts). Meshes over `max_faces` triangles are simplified
+    with GSlim to the budget, or skipped when `simplify_over_budget` is false."""
+    root = _require_path(path, key)
+    files = sorted(p for p in root.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
+    if not files:
+        raise DataError(f"{key}={root}: no mesh files ({', '.join(MESH_SUFFIXES)}) found")
+    wanted = set(categories) if categories else None
+    for file in files:
+        rel = file.relative_to(root)
+        category = rel.parts[0] if len(rel.parts) > 1 else "none"
+        if wanted is not None and category not in wanted:
+            continue
+        try:
+            sc, _ = load(file)
+        except MeshError:
+            continue  # a broken file in a big collection is skipped, not fatal
+        if sc.n_triangles > max_faces:
+            if not simplify_over_budget:
+                continue
+            sc = simplify_to_triangles(sc, max_faces)
+        yield Shape(str(rel.with_suffix("")), category, sc)
+
+
+def simplify_to_triangles(sc: SimplicialComplex, max_faces: int) -> SimplicialComplex:
+    """The finest GSlim level of detail with at most `max_faces` triangles (one GSlim run,
+    one replay: the triangle count of every level is read off the PSC)."""
+    from ..gslim import encode
+
+    psc = encode(sc)
+    best = 1
+    for state in psc.iter_lods():
+        if len(state.triangles) <= max_faces:
+            best = state.n_vertices
+    return _normalized(psc.lod(n_vertices=best))

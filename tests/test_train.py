@@ -1,0 +1,99 @@
+"""Every experiment config composes and runs fast_dev_run on the CPU (tiny model)."""
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import open_dict
+
+from armesh.train import CONF_DIR, train
+
+EXPERIMENTS = sorted(p.stem for p in (Path(CONF_DIR) / "experiment").glob("*.yaml"))
+
+
+def write_meshgpt_pickle(path):
+    from armesh.data.procedural import generate
+
+    names, vertices, faces = [], [], []
+    for k, (synset, category) in enumerate([("03001627", "chair"), ("04379243", "table"),
+                                            ("02828884", "bench"), ("03636649", "lamp")] * 2):
+        sc = generate(category, k)
+        names.append(f"{synset}_{k:04d}")
+        vertices.append(sc.vertices.astype(np.float32))
+        faces.append(sc.triangles)
+    with open(path, "wb") as f:
+        pickle.dump({"train": {"names": names, "vertices": vertices, "faces": faces}}, f)
+
+
+def write_mesh_folder(folder):
+    from armesh.data.procedural import generate
+    from armesh.io import save
+
+    folder.mkdir()
+    for k in range(3):
+        save(folder / f"thing{k}.obj", generate("lamp", k))
+
+
+@pytest.fixture(scope="module")
+def data_paths(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    write_meshgpt_pickle(root / "shapenet.pkl")
+    write_mesh_folder(root / "things")
+    return root
+
+
+def compose_tiny(name, tmp_path, data_paths, overrides=()):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", return_hydra_config=True,
+                      overrides=[f"+experiment={name}", "model=tiny", "logger=csv",
+                                 "trainer=cpu", *overrides])
+    with open_dict(cfg):
+        cfg.paths.root = str(tmp_path)
+        cfg.paths.cache = str(tmp_path / "cache")
+        cfg.paths.output = str(tmp_path / "out")
+        cfg.trainer.fast_dev_run = True
+        cfg.trainer.enable_progress_bar = False
+        cfg.data.vocab_size = 700
+        cfg.data.context = 4096
+        cfg.data.max_tokens = 4096
+        cfg.data.rows_per_batch = 1
+        cfg.data.preprocess_workers = 1
+        cfg.data.n_augment = 0
+        cfg.data.val_fraction = 0.3
+        if cfg.data.source._target_.endswith("procedural"):
+            cfg.data.source.n_per_category = 2
+        elif cfg.data.source._target_.endswith("shapenet_meshgpt"):
+            cfg.data.source.path = str(data_paths / "shapenet.pkl")
+        else:
+            cfg.data.source.path = str(data_paths / "things")
+        if cfg.module.pretrained == "???":
+            cfg.module.pretrained = None
+        cfg.hydra.runtime.output_dir = cfg.paths.output
+    return cfg
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_experiment_fast_dev_run(name, tmp_path, data_paths):
+    cfg = compose_tiny(name, tmp_path, data_paths)
+    train(cfg)
+    assert (tmp_path / "cache").exists()
+
+
+def test_finetune_loads_pretrained_checkpoint(tmp_path, data_paths):
+    cfg = compose_tiny("demo", tmp_path, data_paths, ["trainer.max_steps=2"])
+    with open_dict(cfg):
+        cfg.trainer.fast_dev_run = False
+        cfg.trainer.val_check_interval = 1
+        cfg.trainer.limit_val_batches = 1
+        cfg.callbacks.checkpoint.every_n_train_steps = 1
+    train(cfg)
+    last = tmp_path / "out" / "checkpoints" / "last.ckpt"
+    assert last.exists()
+    import torch
+
+    hparams = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]
+    assert hparams["tokenizer"].endswith("tokenizer.json")
+    assert hparams["data_info"]["penalties"] == [0.0, 1.0, 1.0]
+    assert hparams["model"]["vocab_size"] > 0
