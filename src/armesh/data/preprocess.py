@@ -5,7 +5,7 @@ changes the tokens (source, penalties, augmentation, vocabulary, context, code v
 so different VEF penalties never share a cache and a stale cache is never reused:
 
     meta.json              settings, counts, dropped sequences, tokenizer hash, shard hashes
-    units/unit-00042.npz   base tokens of one work unit (a chunk of shapes), atomic
+    units-16/unit-00042.npz  base tokens of one work unit (16 shapes), atomic
     tokenizer.json         the BPE trained on the training split
     shards/train-00000.tar webdataset shards of BPE ids (one sample per shape copy)
 
@@ -175,7 +175,7 @@ def verify_shards(directory) -> dict:
 
 
 def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
-               shard: tuple = (0, 1), progress: bool = True) -> Path:
+               shard: tuple = (0, 1), progress: bool = True, unit_size: int = UNIT_SIZE) -> Path:
     """Build (or reuse) the cache for `settings`; returns its folder."""
     from ..bpe import BPETokenizer
     from ..tokens import split_segments
@@ -188,19 +188,20 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
             return out
         except ShardError:
             pass  # rebuild stage 2 below; stage-1 units are reused when valid
-    (out / "units").mkdir(parents=True, exist_ok=True)
+    unit_dir = out / f"units-{unit_size}"  # unit files depend on how shapes were chunked
+    unit_dir.mkdir(parents=True, exist_ok=True)
     shapes = [(s.name, s.category, s.complex) for s in shapes]
     if not shapes:
         raise DataError("the data source yielded no shapes: check data.source settings")
-    units = [shapes[i:i + UNIT_SIZE] for i in range(0, len(shapes), UNIT_SIZE)]
+    units = [shapes[i:i + unit_size] for i in range(0, len(shapes), unit_size)]
     index, count = shard
     todo = [(u, units[u], settings) for u in range(len(units))
-            if u % count == index and not (out / "units" / f"unit-{u:05d}.npz").exists()]
-    _run_stage1(todo, out, workers, progress)
-    missing = [u for u in range(len(units)) if not (out / "units" / f"unit-{u:05d}.npz").exists()]
+            if u % count == index and not (unit_dir / f"unit-{u:05d}.npz").exists()]
+    _run_stage1(todo, unit_dir, workers, progress)
+    missing = [u for u in range(len(units)) if not (unit_dir / f"unit-{u:05d}.npz").exists()]
     if missing:  # another machine's part of a job array is still running
         return out
-    records = [r for u in range(len(units)) for r in _read_unit(out / "units" / f"unit-{u:05d}.npz")]
+    records = [r for u in range(len(units)) for r in _read_unit(unit_dir / f"unit-{u:05d}.npz")]
     train = [split_segments(t, b.tolist()) for t, b, _, _, split in records if split == "train"]
     bpe = BPETokenizer.train(train, vocab_size=settings.vocab_size,
                              n_categories=len(settings.categories) if settings.conditional else 0)
@@ -234,7 +235,7 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
     return out
 
 
-def _run_stage1(todo, out, workers, progress):
+def _run_stage1(todo, unit_dir, workers, progress):
     if not todo:
         return
     bar = None
@@ -247,13 +248,13 @@ def _run_stage1(todo, out, workers, progress):
 
         with mp.get_context("spawn").Pool(workers) as pool:
             for unit, data in pool.imap_unordered(_encode_unit, todo):
-                _write_unit(out / "units" / f"unit-{unit:05d}.npz", data)
+                _write_unit(unit_dir / f"unit-{unit:05d}.npz", data)
                 if bar:
                     bar.update(1)
     else:
         for job in todo:
             unit, data = _encode_unit(job)
-            _write_unit(out / "units" / f"unit-{unit:05d}.npz", data)
+            _write_unit(unit_dir / f"unit-{unit:05d}.npz", data)
             if bar:
                 bar.update(1)
     if bar:

@@ -1,0 +1,103 @@
+import numpy as np
+import pytest
+import torch
+
+from armesh.data import datamodule as dm
+from armesh.data.datamodule import TokenShards, pack_rows
+from armesh.data.preprocess import (PreprocessSettings, ShardError, cache_dir, preprocess,
+                                    read_meta, verify_shards)
+from armesh.data.sources import DataError, mesh_folder, procedural, shapenet_meshgpt
+
+
+def settings(**kw):
+    base = dict(source={"name": "procedural", "n": 3}, penalties=(0.0, 1.0, 1.0), n_augment=1,
+                val_fraction=0.3, vocab_size=700, max_tokens=4096, shard_size=4)
+    return PreprocessSettings(**{**base, **kw})
+
+
+def shapes(n=3):
+    return list(procedural(n_per_category=n, seed=0))
+
+
+def test_preprocess_resume_gives_same_shards(tmp_path):
+    s = settings()
+    full = preprocess(shapes(), tmp_path / "a", s, progress=False, unit_size=4)
+    reference = read_meta(full)["shards"]
+    # a job array of two machines, one after the other, then a resumed run
+    half = preprocess(shapes(), tmp_path / "b", s, shard=(0, 2), progress=False, unit_size=4)
+    assert read_meta(half) == {}  # not complete: the other half is missing
+    preprocess(shapes(), tmp_path / "b", s, shard=(1, 2), progress=False, unit_size=4)
+    assert read_meta(cache_dir(tmp_path / "b", s))["shards"] == reference
+    # an interruption that lost a unit: only that unit is redone
+    units = sorted((full / "units-4").glob("*.npz"))
+    units[0].unlink()
+    (full / "meta.json").unlink()
+    preprocess(shapes(), tmp_path / "a", s, progress=False, unit_size=4)
+    assert read_meta(full)["shards"] == reference
+
+
+def test_penalties_change_the_cache(tmp_path):
+    a = preprocess(shapes(1), tmp_path, settings(), progress=False)
+    b = preprocess(shapes(1), tmp_path, settings(penalties=(0.0, 10.0, 1.0)), progress=False)
+    assert a != b and read_meta(b)["settings"]["penalties"] == [0.0, 10.0, 1.0]
+
+
+def test_corrupt_shard_is_detected_and_rebuilt(tmp_path):
+    out = preprocess(shapes(1), tmp_path, settings(), progress=False)
+    shard = sorted((out / "shards").glob("train-*.tar"))[0]
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+    with pytest.raises(ShardError, match="corrupt"):
+        verify_shards(out)
+    preprocess(shapes(1), tmp_path, settings(), progress=False)
+    verify_shards(out)
+
+
+def test_too_long_sequences_are_dropped_and_counted(tmp_path):
+    out = preprocess(shapes(1), tmp_path, settings(max_tokens=50), progress=False)
+    meta = read_meta(out)
+    assert meta["dropped_too_long"] > 0 and meta["longest_sequence"] <= 50
+
+
+def test_readers_see_disjoint_data_covering_everything(tmp_path, monkeypatch):
+    out = preprocess(shapes(), tmp_path, settings(), progress=False)
+    everything = [tuple(x) for x in TokenShards(out, "train", shuffle=False).samples()]
+    seen = []
+    for reader in range(4):  # e.g. 2 ranks x 2 workers
+        monkeypatch.setattr(dm, "_reader_id", lambda r=reader: (r, 4))
+        seen.append([tuple(x) for x in TokenShards(out, "train", shuffle=False).samples()])
+    flat = [x for part in seen for x in part]
+    assert sorted(flat) == sorted(everything) and len(set(flat)) == len(flat)
+
+
+def test_category_filter(tmp_path):
+    out = preprocess(shapes(2), tmp_path, settings(), progress=False)
+    n_all = sum(1 for _ in TokenShards(out, "train", shuffle=False))
+    n_chair = sum(1 for _ in TokenShards(out, "train", categories=["chair"], shuffle=False))
+    assert 0 < n_chair < n_all
+
+
+def test_pack_rows_keeps_whole_sequences():
+    seqs = [np.arange(10), np.arange(100, 107), np.arange(200, 215), np.arange(300, 303)]
+    batches = list(pack_rows(seqs, context=20, rows=2))
+    docs = torch.cat([b["doc_ids"].flatten() for b in batches])
+    targets = torch.cat([b["targets"].flatten() for b in batches])
+    assert (targets != -100).sum() == sum(len(s) - 1 for s in seqs)
+    for d in range(len(seqs)):
+        assert (docs == d).sum() == len(seqs[d]) - 1
+    first = batches[0]
+    assert first["idx"][0, :9].tolist() == list(range(9))
+    assert first["targets"][0, :9].tolist() == list(range(1, 10))
+    with pytest.raises(DataError, match="exceeds the context"):
+        list(pack_rows([np.arange(50)], context=20, rows=1))
+
+
+def test_sources_report_the_config_key(tmp_path):
+    with pytest.raises(DataError, match="data.source.path is not set"):
+        list(shapenet_meshgpt(None))
+    with pytest.raises(DataError, match="no such file"):
+        list(mesh_folder(tmp_path / "missing"))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DataError, match="no mesh files"):
+        list(mesh_folder(tmp_path / "empty"))

@@ -1,0 +1,319 @@
+"""Tests of the GPT in armesh.model: attention backends, packing, the KV cache, init."""
+
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from armesh.model import (  # noqa: E402
+    GPT,
+    GPTConfig,
+    KVCache,
+    autocast_context,
+    backend_unavailable,
+    document_segments,
+    maybe_compile,
+)
+
+VOCAB = 97
+ATOL = 1e-5
+
+
+def tiny_config(**kw):
+    base = dict(vocab_size=VOCAB, n_layer=2, n_head=4, n_embd=64, max_seq_len=256)
+    base.update(kw)
+    return GPTConfig(**base)
+
+
+def tiny_model(seed=0, **kw):
+    torch.manual_seed(seed)
+    return GPT(tiny_config(**kw)).eval()
+
+
+def packed_batch(seed=0):
+    """Row 0: documents of 5, 9 and 3 tokens plus 7 padding tokens (id -1);
+    row 1: documents of 16 and 8 tokens. Returns idx, doc_ids and the documents."""
+    g = torch.Generator().manual_seed(seed)
+    rows = [[(0, 5), (1, 9), (2, 3), (-1, 7)], [(3, 16), (4, 8)]]
+    idx, doc_ids, docs = [], [], []
+    for row in rows:
+        toks, ids = [], []
+        for doc, n in row:
+            t = torch.randint(0, VOCAB, (n,), generator=g)
+            toks.append(t)
+            ids.append(torch.full((n,), doc))
+            docs.append((len(idx), sum(len(x) for x in toks[:-1]), t))
+        idx.append(torch.cat(toks))
+        doc_ids.append(torch.cat(ids))
+    return torch.stack(idx), torch.stack(doc_ids), docs
+
+
+# -----------------------------------------------------------------------------
+# config
+
+
+def test_config_round_trip_and_validation():
+    cfg = tiny_config(attention="reference", dropout=0.1)
+    d = cfg.to_dict()
+    assert GPTConfig.from_dict(d) == cfg
+    assert GPTConfig.from_dict({**d, "from_the_future": 1}) == cfg
+    with pytest.raises(ValueError, match="attention"):
+        tiny_config(attention="magic")
+    with pytest.raises(ValueError, match="divisible"):
+        tiny_config(n_head=5)
+
+
+def test_document_segments_positions():
+    doc_ids = torch.tensor([[0, 0, 0, 1, 1, -1, -1], [7, 7, 7, 7, 7, 7, 7], [1, 2, 1, 1, 3, 3, 3]])
+    starts, pos = document_segments(doc_ids)
+    assert pos.tolist() == [[0, 1, 2, 0, 1, 0, 1], [0, 1, 2, 3, 4, 5, 6], [0, 0, 0, 1, 0, 1, 2]]
+    assert starts[:, 0].all()
+
+
+# -----------------------------------------------------------------------------
+# 1. backends agree with the reference
+
+
+@pytest.mark.parametrize("backend", ["sdpa_mask"])
+def test_backend_matches_reference_forward_and_grad(backend):
+    idx, doc_ids, _ = packed_batch()
+    fast = tiny_model(attention=backend).train()  # dropout is 0, so train() is deterministic
+    ref = tiny_model(attention="reference").train()
+    ref.load_state_dict(fast.state_dict())
+
+    out_fast = fast(idx, doc_ids)
+    out_ref = ref(idx, doc_ids)
+    torch.testing.assert_close(out_fast, out_ref, atol=ATOL, rtol=1e-4)
+
+    w = torch.randn_like(out_ref)  # a random loss exercises every logit's gradient
+    (out_fast * w).sum().backward()
+    (out_ref * w).sum().backward()
+    ref_params = dict(ref.named_parameters())
+    for name, p in fast.named_parameters():
+        torch.testing.assert_close(p.grad, ref_params[name].grad, atol=ATOL, rtol=1e-4, msg=name)
+
+
+@pytest.mark.parametrize("backend", ["sdpa_mask", "reference"])
+def test_unpacked_causal_fast_path_matches_reference(backend):
+    # doc_ids None takes SDPA's is_causal path; it must equal one document per row.
+    idx, _, _ = packed_batch()
+    model = tiny_model(attention=backend)
+    ref = tiny_model(attention="reference")
+    with torch.no_grad():
+        single_doc = torch.zeros_like(idx)
+        torch.testing.assert_close(model(idx), ref(idx, single_doc), atol=ATOL, rtol=1e-4)
+
+
+# -----------------------------------------------------------------------------
+# 2. packing
+
+
+@pytest.mark.parametrize("backend", ["sdpa_mask", "reference"])
+def test_packed_documents_equal_documents_alone(backend):
+    idx, doc_ids, docs = packed_batch()
+    model = tiny_model(attention=backend)
+    with torch.no_grad():
+        packed = model(idx, doc_ids)
+        for row, start, tokens in docs:
+            alone = model(tokens[None])[0]
+            torch.testing.assert_close(packed[row, start : start + len(tokens)], alone, atol=ATOL, rtol=1e-4)
+
+
+def test_explicit_positions_override_document_positions():
+    idx, doc_ids, _ = packed_batch()
+    model = tiny_model()
+    _, pos = document_segments(doc_ids)
+    with torch.no_grad():
+        torch.testing.assert_close(model(idx, doc_ids, positions=pos), model(idx, doc_ids))
+        assert not torch.allclose(model(idx, doc_ids, positions=pos + 3), model(idx, doc_ids))
+
+
+# -----------------------------------------------------------------------------
+# 3. KV cache
+
+
+@pytest.mark.parametrize("backend", ["sdpa_mask", "reference"])
+@pytest.mark.parametrize("chunks", [[1] * 20, [7, 1, 5, 4, 3]])
+def test_kv_cache_matches_full_forward(backend, chunks):
+    torch.manual_seed(1)
+    idx = torch.randint(0, VOCAB, (3, sum(chunks)))
+    model = tiny_model(attention=backend)
+    with torch.no_grad():
+        full = model(idx)
+        cache = model.new_cache(batch_size=3, max_len=32)
+        pieces, at = [], 0
+        for n in chunks:
+            pieces.append(model(idx[:, at : at + n], kv_cache=cache))
+            at += n
+            assert cache.length == at
+    torch.testing.assert_close(torch.cat(pieces, dim=1), full, atol=ATOL, rtol=1e-4)
+
+
+def test_kv_cache_truncate_and_reextend():
+    torch.manual_seed(2)
+    model = tiny_model()
+    prefix = torch.randint(0, VOCAB, (2, 12))
+    old_tail = torch.randint(0, VOCAB, (2, 6))
+    new_tail = torch.randint(0, VOCAB, (2, 5))
+    with torch.no_grad():
+        cache = model.new_cache(2, 24)
+        model(prefix, kv_cache=cache)
+        model(old_tail, kv_cache=cache)
+        assert cache.length == 18
+        # backtrack into the prefix, then go on differently, one token then a chunk
+        cache.truncate(9)
+        got = torch.cat([model(new_tail[:, :1], kv_cache=cache), model(new_tail[:, 1:], kv_cache=cache)], dim=1)
+        expected = model(torch.cat([prefix[:, :9], new_tail], dim=1))[:, 9:]
+    torch.testing.assert_close(got, expected, atol=ATOL, rtol=1e-4)
+    assert cache.length == 14
+
+
+def test_kv_cache_errors_and_explicit_positions():
+    model = tiny_model()
+    idx = torch.randint(0, VOCAB, (1, 6))
+    with torch.no_grad():
+        cache = model.new_cache(1, 8)
+        assert isinstance(cache, KVCache) and cache.k.dtype == torch.float32
+        with pytest.raises(ValueError, match="doc_ids"):
+            model(idx, doc_ids=torch.zeros_like(idx), kv_cache=cache)
+        with pytest.raises(ValueError, match="rows"):
+            model(idx.expand(2, 6), kv_cache=cache)
+        # positions given explicitly are the same as the default ones
+        a = model(idx[:, :4], positions=torch.arange(4)[None], kv_cache=cache)
+        b = model(idx[:, 4:], kv_cache=cache)
+        torch.testing.assert_close(torch.cat([a, b], 1), model(idx), atol=ATOL, rtol=1e-4)
+        with pytest.raises(ValueError, match="overflow"):
+            model(idx[:, :3], kv_cache=cache)
+        with pytest.raises(ValueError, match="truncate"):
+            cache.truncate(7)
+        cache.truncate(0)
+        assert cache.length == 0
+
+
+def test_bf16_model_runs_with_cache():
+    model = tiny_model().to(torch.bfloat16)
+    idx = torch.randint(0, VOCAB, (2, 10))
+    with torch.no_grad():
+        full = model(idx)
+        cache = model.new_cache(2, 10)
+        assert cache.k.dtype == torch.bfloat16
+        stepped = torch.cat([model(idx[:, i : i + 1], kv_cache=cache) for i in range(10)], dim=1)
+    assert full.dtype == torch.bfloat16
+    torch.testing.assert_close(stepped.float(), full.float(), atol=0.05, rtol=0.05)
+
+
+# -----------------------------------------------------------------------------
+# 4. embeddings, init and size
+
+
+def test_tied_embeddings_share_storage():
+    model = tiny_model()
+    assert model.lm_head.weight is model.transformer.wte.weight
+    assert model.lm_head.weight.data_ptr() == model.transformer.wte.weight.data_ptr()
+    untied = tiny_model(tie_embeddings=False)
+    assert untied.lm_head.weight.data_ptr() != untied.transformer.wte.weight.data_ptr()
+    assert untied.num_parameters() == model.num_parameters() + VOCAB * 64
+
+
+def test_gpt2_init_scales():
+    torch.manual_seed(0)
+    model = GPT(GPTConfig(vocab_size=512, n_layer=8, n_head=4, n_embd=128))
+    assert abs(model.transformer.wte.weight.std().item() - 0.02) < 0.002
+    expected = 0.02 / (2 * 8) ** 0.5
+    assert abs(model.transformer.h[0].attn.c_proj.weight.std().item() - expected) < 0.001
+    assert abs(model.transformer.h[0].mlp.c_proj.weight.std().item() - expected) < 0.001
+    assert abs(model.transformer.h[0].attn.c_attn.weight.std().item() - 0.02) < 0.002
+
+
+def test_default_config_parameter_count():
+    with torch.device("meta"):
+        model = GPT(GPTConfig(vocab_size=16384))
+    n = model.num_parameters()
+    C, L = 768, 12
+    per_layer = 3 * C * C + C * C + 8 * C * C + 2 * C  # qkv, proj, MLP, two norm weights
+    assert n == 16384 * C + L * per_layer + C
+    assert 85e6 <= n <= 100e6
+    assert model.num_parameters(exclude_embedding=True) == n - 16384 * C
+
+
+# -----------------------------------------------------------------------------
+# 5. it learns
+
+
+def test_tiny_model_overfits_a_sequence():
+    torch.manual_seed(0)
+    model = GPT(tiny_config()).train()
+    seq = torch.randint(0, VOCAB, (2, 33))
+    x, y = seq[:, :-1], seq[:, 1:]
+    doc_ids = torch.tensor([0] * 20 + [1] * 12).expand(2, 32)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=0.0)
+    losses = []
+    for _ in range(100):
+        logits = model(x, doc_ids)
+        loss = torch.nn.functional.cross_entropy(logits.flatten(0, 1), y.flatten())
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[0] > 4.0  # about ln(97) = 4.57 at init
+    assert losses[-1] < 0.2 * losses[0]
+
+
+# -----------------------------------------------------------------------------
+# 6. backends that cannot run here say why
+
+
+@pytest.mark.parametrize("backend, needs", [("flex", "CUDA"), ("varlen", "CUDA")])
+def test_unavailable_backends_raise_clear_error(backend, needs):
+    if not torch.cuda.is_available():
+        model = tiny_model(attention=backend)
+        idx, doc_ids, _ = packed_batch()
+        with pytest.raises(RuntimeError, match=f"attention='{backend}'.*{needs}"):
+            model(idx, doc_ids)
+        with pytest.raises(RuntimeError, match=needs):
+            model(idx)  # even when the call would take the is_causal path
+    assert backend_unavailable(backend, torch.device("cpu"), torch.float32) is not None
+
+
+def test_auto_is_sdpa_on_cpu_and_helpers():
+    model = tiny_model(attention="auto")
+    ref = tiny_model(attention="reference")
+    idx, doc_ids, _ = packed_batch()
+    with torch.no_grad(), autocast_context("cpu"):
+        torch.testing.assert_close(model(idx, doc_ids), ref(idx, doc_ids), atol=ATOL, rtol=1e-4)
+    assert maybe_compile(model, model.cfg) is model
+
+
+# -----------------------------------------------------------------------------
+# the CUDA backends' mask and layout code, exercised on CPU with stand-in kernels
+
+
+def _varlen_emulator(q, k, v, cu_q, cu_k, max_q, max_k, window_size=(-1, -1), **kw):
+    """torch varlen_attn semantics in plain PyTorch: q, k, v (N, H, D), causal per segment."""
+    assert window_size == (-1, 0) and torch.equal(cu_q, cu_k) and cu_q.dtype == torch.int32
+    out = torch.empty_like(q)
+    bounds = cu_q.tolist()
+    assert max(b - a for a, b in zip(bounds, bounds[1:])) <= max_q
+    for a, b in zip(bounds, bounds[1:]):
+        qs, ks, vs = (x[a:b].transpose(0, 1) for x in (q, k, v))  # (H, n, D)
+        out[a:b] = torch.nn.functional.scaled_dot_product_attention(qs, ks, vs, is_causal=True).transpose(0, 1)
+    return out
+
+
+@pytest.mark.parametrize("backend", ["flex", "varlen"])
+def test_cuda_backend_paths_with_cpu_stand_ins(backend, monkeypatch):
+    import warnings
+
+    import armesh.model as model_module
+    from torch.nn.attention.flex_attention import flex_attention
+
+    monkeypatch.setattr(model_module, "backend_unavailable", lambda *a: None)
+    monkeypatch.setattr(model_module, "_flex_attention", lambda: flex_attention)  # eager works on CPU
+    monkeypatch.setattr(model_module, "_flash_attn_varlen_func", lambda: None)
+    monkeypatch.setattr(model_module, "_torch_varlen_attn", lambda: _varlen_emulator)
+
+    idx, doc_ids, _ = packed_batch()
+    model = tiny_model(attention=backend)
+    ref = tiny_model(attention="reference")
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # eager flex warns that it is unfused
+        torch.testing.assert_close(model(idx, doc_ids), ref(idx, doc_ids), atol=ATOL, rtol=1e-4)
