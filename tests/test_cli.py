@@ -146,3 +146,17 @@ def test_tokenize_detokenize_and_bpe_train(tmp_path):
     assert code != 0 and "Traceback" not in err
     code, _, err = run_cli("detokenize", ids, "--bpe", tmp_path / "missing.json", "-o", mesh)
     assert code != 0 and "missing.json" in err and "Traceback" not in err
+
+
+def test_preprocess_command(tmp_path):
+    cache = tmp_path / "cache"
+    common = ["preprocess", "--experiment", "demo", "--cache", cache, "-q", "--workers", "1",
+              "data.source.n_per_category=1", "data.vocab_size=700", "data.n_augment=0"]
+    code, out, err = run_cli(*common, "--shard", "0/2")
+    assert code == 0, err
+    code, out, err = run_cli(*common, "--shard", "1/2")
+    assert code == 0 and "train" in out and "vocabulary" in out, err
+    code, _, err = run_cli("preprocess", "--experiment", "shapenet_pretrain", "--cache", cache)
+    assert code != 0 and "data.source.path" in err and "Traceback" not in err
+    code, _, err = run_cli("preprocess", "--experiment", "no_such_experiment")
+    assert code != 0 and "Traceback" not in err

@@ -97,3 +97,14 @@ def test_finetune_loads_pretrained_checkpoint(tmp_path, data_paths):
     assert hparams["tokenizer"].endswith("tokenizer.json")
     assert hparams["data_info"]["penalties"] == [0.0, 1.0, 1.0]
     assert hparams["model"]["vocab_size"] > 0
+
+
+def test_gpu_check_script_dry_run():
+    import subprocess
+    import sys
+
+    script = Path(CONF_DIR).parent / "experiments" / "gpu_check.py"
+    proc = subprocess.run([sys.executable, str(script), "--dry-run"], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "| sdpa_mask |" in proc.stdout and "| eager |" in proc.stdout

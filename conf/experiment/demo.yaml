@@ -15,8 +15,8 @@ data:
   context: 2048
   max_tokens: 2048
 trainer:
-  max_steps: 150
-  val_check_interval: 50
+  max_steps: 300
+  val_check_interval: 100
   limit_val_batches: 4
 module:
   lr: 1.0e-3

@@ -239,6 +239,47 @@ def cmd_bpe_train(args):
           f"(compression {base / merged:.2f}x), vocabulary {bpe.vocab_size} -> {args.output}")
 
 
+def cmd_preprocess(args):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from .data.preprocess import preprocess, read_meta
+    from .train import CONF_DIR, build_datamodule
+
+    try:
+        index, count = (int(x) for x in args.shard.split("/"))
+        if not 0 <= index < count:
+            raise ValueError
+    except ValueError:
+        raise CLIError(f"--shard must be i/n with 0 <= i < n, got {args.shard!r}") from None
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    overrides = ([f"+experiment={args.experiment}"] if args.experiment else []) + args.overrides
+    try:
+        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+            cfg = compose("train", overrides=overrides)
+        with open_dict(cfg):
+            cfg.paths.root = str(Path.cwd())
+            cfg.paths.cache = args.cache or str(Path.cwd() / "data" / "cache")
+            cfg.paths.output = str(Path.cwd())
+        datamodule = build_datamodule(cfg)
+        shapes = datamodule.source()
+        out = preprocess(shapes, cfg.paths.cache, datamodule.settings,
+                         workers=args.workers or cfg.data.preprocess_workers,
+                         shard=(index, count), progress=not args.quiet)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise CLIError(f"config: {str(exc).splitlines()[0]}") from None
+    meta = read_meta(out)
+    if meta.get("status") != "complete":
+        print(f"{out}: work units of shard {index}/{count} done; run the remaining shards, "
+              "then once more without --shard to build the BPE and token shards")
+        return
+    print(f"{out}: {meta['counts']['train']} train / {meta['counts']['val']} val sequences, "
+          f"vocabulary {meta['vocab_size']}, longest {meta['longest_sequence']} tokens, "
+          f"{meta['dropped_too_long']} dropped as longer than data.max_tokens")
+
+
 def _add_mesh_options(p):
     p.add_argument("--no-normalize", action="store_true",
                    help="keep the file's coordinates (default: fit into [-0.5, 0.5]^3)")
@@ -325,6 +366,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mesh_options(p)
     _add_gslim_options(p)
     p.set_defaults(func=cmd_bpe_train)
+
+    p = sub.add_parser("preprocess", help="build the token cache of a training config")
+    p.add_argument("--experiment", help="an experiment config (conf/experiment/NAME.yaml)")
+    p.add_argument("--shard", default="0/1", help="i/n: do only this part (job arrays)")
+    p.add_argument("--workers", type=int, help="processes (default: data.preprocess_workers)")
+    p.add_argument("--cache", help="cache root (default: ./data/cache)")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. data.penalties=[0,10,1]")
+    p.set_defaults(func=cmd_preprocess)
 
     p = sub.add_parser("demo", help="encode the built-in chair and write its LOD series")
     p.add_argument("-o", "--output", default="demo_out")

@@ -9,7 +9,7 @@ import lightning as L
 import torch
 import torch.nn.functional as F
 
-from .model import GPT, GPTConfig
+from .model import GPT, GPTConfig, maybe_compile
 
 __all__ = ["ARMeshLM", "warmup_cosine"]
 
@@ -30,7 +30,7 @@ class ARMeshLM(L.LightningModule):
         super().__init__()
         # everything needed to sample later travels in the checkpoint's hyperparameters
         self.save_hyperparameters()
-        self.model = GPT(GPTConfig(**model))
+        self.model = maybe_compile(GPT(GPTConfig(**model)), GPTConfig(**model))
         if pretrained:
             state = torch.load(pretrained, map_location="cpu", weights_only=False)["state_dict"]
             missing, unexpected = self.load_state_dict(state, strict=False)
