@@ -30,7 +30,10 @@ class ARMeshLM(L.LightningModule):
         super().__init__()
         # everything needed to sample later travels in the checkpoint's hyperparameters
         self.save_hyperparameters()
-        self.model = maybe_compile(GPT(GPTConfig(**model)), GPTConfig(**model))
+        config = GPTConfig(**model)
+        self.model = GPT(config)
+        # kept outside the module tree so checkpoints hold the plain model's keys
+        self._compiled = [maybe_compile(self.model, config)]
         if pretrained:
             state = torch.load(pretrained, map_location="cpu", weights_only=False)["state_dict"]
             missing, unexpected = self.load_state_dict(state, strict=False)
@@ -43,7 +46,7 @@ class ARMeshLM(L.LightningModule):
         return self.model(idx, doc_ids=doc_ids)
 
     def _step(self, batch):
-        logits = self.model(batch["idx"], doc_ids=batch["doc_ids"])
+        logits = self._compiled[0](batch["idx"], doc_ids=batch["doc_ids"])
         targets = batch["targets"]
         loss = F.cross_entropy(logits.float().flatten(0, 1), targets.flatten(), ignore_index=-100)
         mask = targets != -100
