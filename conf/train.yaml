@@ -3,7 +3,7 @@ defaults:
   - data: procedural
   - model: small
   - trainer: cpu
-  - logger: csv
+  - logger: wandb        # offline by default: no network needed
   - callbacks: default
   - _self_
 

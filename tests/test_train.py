@@ -44,10 +44,10 @@ def data_paths(tmp_path_factory):
     return root
 
 
-def compose_tiny(name, tmp_path, data_paths, overrides=()):
+def compose_tiny(name, tmp_path, data_paths, overrides=(), logger="csv"):
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("train", return_hydra_config=True,
-                      overrides=[f"+experiment={name}", "model=tiny", "logger=csv",
+                      overrides=[f"+experiment={name}", "model=tiny", f"logger={logger}",
                                  "trainer=cpu", *overrides])
     with open_dict(cfg):
         cfg.paths.root = str(tmp_path)
@@ -93,8 +93,10 @@ def test_finetune_loads_pretrained_checkpoint(tmp_path, data_paths):
     assert last.exists()
     import torch
 
-    hparams = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]
+    checkpoint = torch.load(last, map_location="cpu", weights_only=False)
+    hparams = checkpoint["hyper_parameters"]
     assert hparams["tokenizer"].endswith("tokenizer.json")
+    assert '"armesh-bpe"' in checkpoint["armesh_tokenizer_json"]
     assert hparams["data_info"]["penalties"] == [0.0, 1.0, 1.0]
     assert hparams["model"]["vocab_size"] > 0
 
@@ -108,3 +110,16 @@ def test_gpu_check_script_dry_run():
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "| sdpa_mask |" in proc.stdout and "| eager |" in proc.stdout
+
+
+def test_wandb_logger_runs_offline(tmp_path, data_paths, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    cfg = compose_tiny("demo", tmp_path, data_paths, logger="wandb")
+    with open_dict(cfg):  # fast_dev_run switches loggers off: run one real step instead
+        cfg.trainer.fast_dev_run = False
+        cfg.trainer.max_steps = 1
+        cfg.trainer.limit_val_batches = 1
+        cfg.trainer.val_check_interval = 1
+    train(cfg)
+    assert list((tmp_path / "out").rglob("*.wandb"))

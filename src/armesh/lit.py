@@ -42,6 +42,14 @@ class ARMeshLM(L.LightningModule):
                                  f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
         self._tick, self._tokens = None, 0
 
+    def on_save_checkpoint(self, checkpoint):
+        # the tokenizer travels inside the checkpoint, so sampling needs no cache folder
+        path = self.hparams.get("tokenizer")
+        if path:
+            from pathlib import Path
+
+            checkpoint["armesh_tokenizer_json"] = Path(path).read_text()
+
     def forward(self, idx, doc_ids=None):
         return self.model(idx, doc_ids=doc_ids)
 
