@@ -81,24 +81,33 @@ def test_experiment_fast_dev_run(name, tmp_path, data_paths):
     assert (tmp_path / "cache").exists()
 
 
-def test_finetune_loads_pretrained_checkpoint(tmp_path, data_paths):
-    cfg = compose_tiny("demo", tmp_path, data_paths, ["trainer.max_steps=2"])
+def real_steps(cfg, steps):
+    """A short real run (fast_dev_run switches loggers and checkpoints off)."""
     with open_dict(cfg):
         cfg.trainer.fast_dev_run = False
+        cfg.trainer.max_steps = steps
         cfg.trainer.val_check_interval = 1
         cfg.trainer.limit_val_batches = 1
         cfg.callbacks.checkpoint.every_n_train_steps = 1
-    train(cfg)
-    last = tmp_path / "out" / "checkpoints" / "last.ckpt"
-    assert last.exists()
+    return cfg
+
+
+def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, data_paths):
     import torch
 
+    from armesh.lit import ARMeshLM
+
+    train(real_steps(compose_tiny("demo", tmp_path, data_paths), 2))
+    last = tmp_path / "out" / "checkpoints" / "last.ckpt"
     checkpoint = torch.load(last, map_location="cpu", weights_only=False)
     hparams = checkpoint["hyper_parameters"]
-    assert hparams["tokenizer"].endswith("tokenizer.json")
     assert '"armesh-bpe"' in checkpoint["armesh_tokenizer_json"]
     assert hparams["data_info"]["penalties"] == [0.0, 1.0, 1.0]
+    assert hparams["data_info"]["categories"] == ["chair", "table", "bench", "lamp"]
     assert hparams["model"]["vocab_size"] > 0
+    finetune = ARMeshLM(model=hparams["model"], pretrained=str(last), lr=1e-5)
+    weight = checkpoint["state_dict"]["model.transformer.wte.weight"]
+    assert torch.equal(finetune.model.transformer.wte.weight, weight)
 
 
 def test_gpu_check_script_dry_run():
@@ -115,11 +124,19 @@ def test_gpu_check_script_dry_run():
 def test_wandb_logger_runs_offline(tmp_path, data_paths, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.setenv("WANDB_SILENT", "true")
-    cfg = compose_tiny("demo", tmp_path, data_paths, logger="wandb")
-    with open_dict(cfg):  # fast_dev_run switches loggers off: run one real step instead
-        cfg.trainer.fast_dev_run = False
-        cfg.trainer.max_steps = 1
-        cfg.trainer.limit_val_batches = 1
-        cfg.trainer.val_check_interval = 1
-    train(cfg)
+    train(real_steps(compose_tiny("demo", tmp_path, data_paths, logger="wandb"), 1))
     assert list((tmp_path / "out").rglob("*.wandb"))
+
+
+def test_resume_from_checkpoint(tmp_path, data_paths):
+    import torch
+
+    cfg = real_steps(compose_tiny("demo", tmp_path, data_paths), 2)
+    train(cfg)
+    last = tmp_path / "out" / "checkpoints" / "last.ckpt"
+    assert torch.load(last, map_location="cpu", weights_only=False)["global_step"] == 2
+    with open_dict(cfg):
+        cfg.trainer.max_steps = 3
+        cfg.ckpt_path = str(last)
+    train(cfg)
+    assert torch.load(last, map_location="cpu", weights_only=False)["global_step"] == 3

@@ -63,9 +63,10 @@ def train(cfg):
     callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     trainer = hydra.utils.instantiate(cfg.trainer, logger=logger or False, callbacks=callbacks)
     ckpt = cfg.ckpt_path
-    if ckpt == "last":
-        last = Path(cfg.paths.output) / "checkpoints" / "last.ckpt"
-        ckpt = str(last) if last.exists() else None
+    if ckpt == "last":  # the newest last.ckpt of an earlier run of this task
+        runs = sorted(Path(cfg.paths.root, "outputs", cfg.task_name).glob("*/checkpoints/last.ckpt"),
+                      key=lambda p: p.stat().st_mtime)
+        ckpt = str(runs[-1]) if runs else None
     trainer.fit(lit, datamodule=datamodule, ckpt_path=ckpt)
     if logger and type(logger).__name__ == "WandbLogger":
         import wandb

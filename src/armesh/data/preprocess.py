@@ -32,7 +32,7 @@ from ..io import atomic_write
 from .sources import DataError
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
-           "verify_shards", "ShardError"]
+           "verify_shards", "ShardError", "code_version"]
 
 UNIT_SIZE = 16  # shapes per stage-1 work unit
 
@@ -56,8 +56,19 @@ class PreprocessSettings:
 
     def key(self) -> str:
         blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
-                           "code_version": __version__}, sort_keys=True)
+                           "code_version": code_version()}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def code_version() -> str:
+    """Package version plus a hash of the modules that make tokens: editing GSlim, the
+    layout or the BPE changes every cache key, so no stale cache is ever reused."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for name in ("complex.py", "io.py", "gslim.py", "psc.py", "tokens.py", "bpe.py",
+                 "data/procedural.py", "data/sources.py", "data/preprocess.py"):
+        digest.update((root / name).read_bytes())
+    return f"{__version__}+{digest.hexdigest()[:12]}"
 
 
 def cache_dir(root, settings: PreprocessSettings) -> Path:
@@ -226,7 +237,8 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
                                               kept[i:i + settings.shard_size])
     meta = {"status": "complete", "settings": {**asdict(settings),
                                                "penalties": list(settings.penalties)},
-            "key": settings.key(), "code_version": __version__, "tokenizer_sha256": bpe.sha256,
+            "key": settings.key(), "code_version": code_version(),
+            "tokenizer_sha256": bpe.sha256,
             "vocab_size": bpe.vocab_size, "n_categories": len(settings.categories)
             if settings.conditional else 0, "counts": counts, "dropped_too_long": dropped,
             "longest_sequence": longest, "shards": shards}
