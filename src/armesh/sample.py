@@ -1,0 +1,236 @@
+"""Constrained autoregressive sampling: every output decodes to a valid complex.
+
+Per step and per sequence the sampler draws Gumbel noise once, orders the vocabulary by
+perturbed score (temperature, top-k and top-p applied first) and takes the first entry
+whose whole base-token expansion the grammar accepts. The first valid entry in a
+Gumbel-perturbed order is an exact sample from the model's distribution restricted to
+the valid entries, so this is sampling with invalid tokens masked out, without paying
+for a full-vocabulary mask (`VocabularyTrie.mask` costs ~10 ms; a candidate check ~17 us).
+
+A token is checked against the grammar before it enters the KV cache, and every base
+symbol is itself a vocabulary entry, so a valid continuation always exists and no
+committed token is ever a dead end (the paper's DFS backtracks where it checks only
+after sampling). A sequence that reaches its token budget inside a split is cut back to
+its last complete split, where every prefix is a valid level of detail.
+
+Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
+`on_level(row, replay)` sees every level of detail as it is built.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .grammar import Grammar
+from .psc import PSC
+from .tokens import BOS, CATEGORY0, EOS
+
+__all__ = ["SampleSettings", "Sample", "sample", "load_checkpoint"]
+
+SHORTLIST = 16  # candidates checked per step before sorting the whole vocabulary
+
+
+@dataclass
+class SampleSettings:
+    temperature: float = 1.0
+    top_k: int | None = None
+    top_p: float | None = None
+    max_tokens: int | None = None  # model tokens per sequence, BOS included
+    max_vertices: int | None = None  # stop a shape once it has this many vertices
+    min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices
+    seed: int = 0
+    batch_size: int = 64
+
+    def __post_init__(self):
+        if self.temperature <= 0:
+            raise ValueError("temperature must be > 0")
+        if self.top_p is not None and not 0 < self.top_p <= 1:
+            raise ValueError("top_p must lie in (0, 1]")
+
+
+@dataclass
+class Sample:
+    ids: list  # model token ids, BOS ... EOS
+    psc: PSC
+    stop: str  # "eos", "vertices" or "budget"
+    category: int | None = None
+    info: dict = field(default_factory=dict)
+
+
+def load_checkpoint(path, device="cpu"):
+    """(model, tokenizer, data_info) from a training checkpoint."""
+    from .bpe import BPETokenizer
+    from .model import GPT, GPTConfig
+
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such checkpoint")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+        hparams = checkpoint["hyper_parameters"]
+        model = GPT(GPTConfig(**hparams["model"]))
+        state = {k[len("model."):]: v for k, v in checkpoint["state_dict"].items()
+                 if k.startswith("model.")}
+        model.load_state_dict(state)
+    except (KeyError, RuntimeError, EOFError, OSError) as exc:
+        raise ValueError(f"{path}: not an armesh checkpoint ({type(exc).__name__}: {exc})") from None
+    tokenizer_json = checkpoint.get("armesh_tokenizer_json")
+    if tokenizer_json is None:
+        tokenizer = BPETokenizer.load(hparams["tokenizer"])
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            file = Path(tmp) / "tokenizer.json"
+            file.write_text(tokenizer_json)
+            tokenizer = BPETokenizer.load(file)
+    return model.to(device).eval(), tokenizer, hparams.get("data_info") or {}
+
+
+def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
+    """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
+    scores = logits.float() / settings.temperature
+    if settings.top_k:
+        kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
+        scores = scores.masked_fill(scores < kth, float("-inf"))
+    if settings.top_p is not None and settings.top_p < 1:
+        sorted_scores, order = torch.sort(scores, descending=True, dim=-1)
+        cumulative = torch.softmax(sorted_scores, dim=-1).cumsum(dim=-1)
+        drop = cumulative - torch.softmax(sorted_scores, dim=-1) >= settings.top_p
+        scores = scores.scatter(-1, order, sorted_scores.masked_fill(drop, float("-inf")))
+    return scores
+
+
+class _Row:
+    """One sequence being sampled: its grammar, its tokens, its last split boundary."""
+
+    def __init__(self, n_categories, category, tokenizer):
+        self.grammar = Grammar(n_categories)
+        self.ids = [tokenizer.bos_id]
+        self.grammar.push(BOS)
+        if category is not None:
+            self.ids.append(tokenizer.category_id(category))
+            self.grammar.push(CATEGORY0 + category)
+        self.boundary = None  # (number of ids, grammar handle) at the last boundary
+        self.stop = None
+        self.category = category
+        self.allow_eos = True
+
+
+def _expansion(token, tokenizer):
+    if token < tokenizer.n_bpe:
+        return tokenizer.expansions[token]
+    if token == tokenizer.eos_id:
+        return (EOS,)
+    return None  # BOS, PAD and category tokens never come mid-sequence
+
+
+@torch.inference_mode()
+def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings(),
+           category: int | None = None, n_categories: int = 0, device="cpu",
+           on_level=None, progress=None) -> list[Sample]:
+    """Sample `n` shapes (in batches of settings.batch_size)."""
+    if category is not None and not 0 <= category < n_categories:
+        raise ValueError(f"category {category} out of range (the model has {n_categories})")
+    generator = torch.Generator(device="cpu").manual_seed(settings.seed)
+    out = []
+    for start in range(0, n, settings.batch_size):
+        rows = [_Row(n_categories, category, tokenizer)
+                for _ in range(min(settings.batch_size, n - start))]
+        out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
+                             start)
+        if progress is not None:
+            progress.update(len(rows))
+    return out
+
+
+def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset):
+    budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+    cache = model.new_cache(len(rows), budget, device=device)
+    prefix = torch.tensor([row.ids for row in rows], device=device)
+    logits = model(prefix, kv_cache=cache)[:, -1]
+    while any(row.stop is None for row in rows):
+        scores = _filtered_scores(logits, settings).cpu()
+        gumbel = -torch.log(-torch.log(torch.rand(scores.shape, generator=generator)
+                                       .clamp_(1e-12, 1 - 1e-12)))
+        perturbed = scores + gumbel
+        # one batched top-k serves almost every row; the full order only on a miss
+        shortlist = torch.topk(perturbed, min(SHORTLIST, perturbed.shape[-1]), dim=-1)
+        step = []
+        for r, row in enumerate(rows):
+            if row.stop is not None:
+                step.append(tokenizer.pad_id)
+                continue
+            row.allow_eos = row.grammar.n_vertices >= settings.min_vertices
+            token = _first_valid(row, shortlist.indices[r].tolist(),
+                                 shortlist.values[r].tolist(), tokenizer)
+            if token is None:
+                fallback = logits[r].float().cpu() / settings.temperature + gumbel[r]
+                token = _first_valid(row, torch.argsort(perturbed[r], descending=True).tolist(),
+                                     None, tokenizer, skip_infinite=perturbed[r])
+                if token is None:  # outside top-k / top-p: the unfiltered order
+                    token = _first_valid(row, torch.argsort(fallback, descending=True).tolist(),
+                                         None, tokenizer)
+            if token is None:
+                raise RuntimeError("no vocabulary entry fits the grammar "
+                                   "(the tokenizer's alphabet is incomplete)")
+            step.append(token)
+            _after_token(row, r + offset, tokenizer, settings, budget, on_level)
+        if all(row.stop is not None for row in rows) or cache.length >= budget:
+            for row in rows:
+                if row.stop is None:
+                    _cut_to_boundary(row, tokenizer, "budget")
+            break
+        logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
+    return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
+                   row.category) for row in rows]
+
+
+def _first_valid(row, order, values, tokenizer, skip_infinite=None):
+    """Commit the first token of `order` whose expansion the grammar accepts."""
+    for k, token in enumerate(order):
+        if values is not None and values[k] == float("-inf"):
+            return None
+        if skip_infinite is not None and not torch.isfinite(skip_infinite[token]):
+            return None  # sorted descending: the rest are filtered out too
+        if token == tokenizer.eos_id and not row.allow_eos:
+            continue
+        run = _expansion(token, tokenizer)
+        if run is not None and row.grammar.push_run(run):
+            row.ids.append(token)
+            return token
+    return None
+
+
+def _after_token(row, index, tokenizer, settings, budget, on_level):
+    grammar = row.grammar
+    if grammar.done:
+        row.stop = "eos"
+        return
+    if grammar.at_boundary:
+        row.boundary = (len(row.ids), grammar.snapshot())
+        if on_level is not None:
+            on_level(index, grammar.replay)
+        if settings.max_vertices and grammar.n_vertices >= settings.max_vertices:
+            grammar.push(EOS)
+            row.ids.append(tokenizer.eos_id)
+            row.stop = "vertices"
+            return
+    if len(row.ids) >= budget - 1:  # room for EOS only
+        _cut_to_boundary(row, tokenizer, "budget")
+
+
+def _cut_to_boundary(row, tokenizer, reason):
+    """End a sequence at its last complete split (the root at least)."""
+    if row.boundary is None:
+        raise RuntimeError("token budget too small for the root position")
+    n_ids, handle = row.boundary
+    row.grammar.rollback(handle)
+    del row.ids[n_ids:]
+    row.grammar.push(EOS)
+    row.ids.append(tokenizer.eos_id)
+    row.stop = reason

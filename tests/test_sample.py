@@ -1,0 +1,91 @@
+import numpy as np
+import pytest
+import torch
+
+from armesh.bpe import BPETokenizer
+from armesh.data.procedural import generate
+from armesh.gslim import encode
+from armesh.model import GPT, GPTConfig
+from armesh.sample import SampleSettings, _filtered_scores, sample
+from armesh.tokens import decode_tokens, encode_psc, split_segments
+
+from conftest import assert_valid
+
+
+@pytest.fixture(scope="module")
+def tokenizer():
+    shapes = [generate(c, s) for c in ("chair", "table", "bench", "lamp") for s in range(2)]
+    seqs = [split_segments(*encode_psc(encode(sc), category=i % 4)) for i, sc in enumerate(shapes)]
+    return BPETokenizer.train(seqs, vocab_size=800, n_categories=4)
+
+
+@pytest.fixture(scope="module")
+def untrained(tokenizer):
+    torch.manual_seed(0)
+    return GPT(GPTConfig(vocab_size=tokenizer.vocab_size, n_layer=2, n_head=2, n_embd=32,
+                         max_seq_len=1024)).eval()
+
+
+def check(samples, tokenizer, n_categories=4):
+    for s in samples:
+        base = tokenizer.decode(np.array(s.ids))
+        psc = decode_tokens(base, n_categories=n_categories)  # the grammar accepts it
+        assert psc.splits == s.psc.splits
+        state = psc.replay()  # every split checked against its star
+        assert_valid(state)
+
+
+def test_thousand_untrained_samples_are_valid(tokenizer, untrained):
+    settings = SampleSettings(max_tokens=160, batch_size=125, seed=1)
+    samples = sample(untrained, tokenizer, 1000, settings, category=2, n_categories=4)
+    assert len(samples) == 1000
+    check(samples, tokenizer)
+    assert {s.stop for s in samples} <= {"eos", "budget"}
+    assert sum(len(s.psc.splits) for s in samples) > 1000  # they do grow shapes
+
+
+def test_early_stop_gives_exact_vertex_counts(tokenizer, untrained):
+    for target in (1, 4, 8):
+        settings = SampleSettings(max_vertices=target, min_vertices=target, max_tokens=1024,
+                                  batch_size=16, seed=3)
+        samples = sample(untrained, tokenizer, 16, settings, category=0, n_categories=4)
+        check(samples, tokenizer)
+        by_vertices = [s for s in samples if s.stop == "vertices"]
+        assert len(by_vertices) >= 12, [(s.stop, s.psc.n_vertices) for s in samples]
+        assert all(s.psc.n_vertices == target for s in by_vertices)
+        assert all(s.psc.n_vertices < target for s in samples if s.stop != "vertices")
+
+
+def test_streaming_callback_sees_every_level(tokenizer, untrained):
+    seen = {}
+
+    def on_level(row, replay):
+        seen.setdefault(row, []).append(replay.n_vertices)
+
+    settings = SampleSettings(max_vertices=8, min_vertices=8, max_tokens=1024, batch_size=4,
+                              seed=5)
+    samples = sample(untrained, tokenizer, 4, settings, category=1, n_categories=4,
+                     on_level=on_level)
+    for row, s in enumerate(samples):
+        if s.stop == "vertices":
+            assert seen[row] == list(range(1, 9))
+
+
+def test_seeded_and_filters(tokenizer, untrained):
+    settings = SampleSettings(max_tokens=96, batch_size=8, seed=7, top_k=20, top_p=0.9,
+                              temperature=0.8)
+    a = sample(untrained, tokenizer, 8, settings, category=3, n_categories=4)
+    b = sample(untrained, tokenizer, 8, settings, category=3, n_categories=4)
+    assert [s.ids for s in a] == [s.ids for s in b]
+    check(a, tokenizer)
+    scores = _filtered_scores(torch.tensor([[0.0, 1.0, 2.0, 3.0]]), SampleSettings(top_k=2))
+    assert torch.isinf(scores[0, :2]).all() and torch.isfinite(scores[0, 2:]).all()
+    scores = _filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]), SampleSettings(top_p=0.5))
+    assert torch.isfinite(scores).sum() == 1
+
+
+def test_bad_arguments(tokenizer, untrained):
+    with pytest.raises(ValueError, match="category"):
+        sample(untrained, tokenizer, 1, category=9, n_categories=4)
+    with pytest.raises(ValueError, match="temperature"):
+        SampleSettings(temperature=0)
