@@ -19,8 +19,8 @@ Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
 
 from __future__ import annotations
 
-import json
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -132,8 +132,11 @@ def _expansion(token, tokenizer):
 @torch.inference_mode()
 def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings(),
            category: int | None = None, n_categories: int = 0, device="cpu",
-           on_level=None, progress=None) -> list[Sample]:
-    """Sample `n` shapes (in batches of settings.batch_size)."""
+           on_level=None, progress=None, timing: dict | None = None) -> list[Sample]:
+    """Sample `n` shapes (in batches of settings.batch_size).
+
+    `timing`, a dict, accumulates seconds in the model ("model_s") and in the sampler's
+    own work, grammar checks included ("grammar_s"), and the tokens made ("tokens")."""
     if category is not None and not 0 <= category < n_categories:
         raise ValueError(f"category {category} out of range (the model has {n_categories})")
     generator = torch.Generator(device="cpu").manual_seed(settings.seed)
@@ -142,19 +145,24 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
         rows = [_Row(n_categories, category, tokenizer)
                 for _ in range(min(settings.batch_size, n - start))]
         out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
-                             start)
+                             start, timing if timing is not None else {})
         if progress is not None:
             progress.update(len(rows))
     return out
 
 
-def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset):
+def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset,
+                  timing):
     budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
     cache = model.new_cache(len(rows), budget, device=device)
     prefix = torch.tensor([row.ids for row in rows], device=device)
+    clock = time.perf_counter()
     logits = model(prefix, kv_cache=cache)[:, -1]
     while any(row.stop is None for row in rows):
-        scores = _filtered_scores(logits, settings).cpu()
+        scores = _filtered_scores(logits, settings).cpu()  # .cpu() waits for the device
+        now = time.perf_counter()
+        timing["model_s"] = timing.get("model_s", 0.0) + now - clock
+        clock = now
         gumbel = -torch.log(-torch.log(torch.rand(scores.shape, generator=generator)
                                        .clamp_(1e-12, 1 - 1e-12)))
         perturbed = scores + gumbel
@@ -180,11 +188,15 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                                    "(the tokenizer's alphabet is incomplete)")
             step.append(token)
             _after_token(row, r + offset, tokenizer, settings, budget, on_level)
+        timing["tokens"] = timing.get("tokens", 0) + sum(t != tokenizer.pad_id for t in step)
         if all(row.stop is not None for row in rows) or cache.length >= budget:
             for row in rows:
                 if row.stop is None:
                     _cut_to_boundary(row, tokenizer, "budget")
             break
+        now = time.perf_counter()
+        timing["grammar_s"] = timing.get("grammar_s", 0.0) + now - clock
+        clock = now
         logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
     return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
                    row.category) for row in rows]

@@ -1,0 +1,63 @@
+"""Generation speed on this machine: tokens/s, seconds per shape, share of grammar work.
+
+    python experiments/bench_generate.py
+
+An untrained model of each size samples procedural-furniture-sized shapes (up to 200
+vertices, EOS not allowed earlier) with the demo tokenizer's vocabulary; batch 1 and
+batch 16/64. "grammar share" is the sampler's own time (Gumbel order, candidate checks
+against the grammar, bookkeeping) over the whole. Writes experiments/results/bench_generate.md.
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+from _shared import ROOT, machine
+
+
+def main():
+    from armesh.bpe import BPETokenizer
+    from armesh.data.procedural import generate
+    from armesh.gslim import encode
+    from armesh.model import GPT, GPTConfig
+    from armesh.sample import SampleSettings, sample
+    from armesh.tokens import encode_psc, split_segments
+
+    shapes = [generate(c, s) for c in ("chair", "table", "bench", "lamp") for s in range(6)]
+    tokenizer = BPETokenizer.train([split_segments(*encode_psc(encode(sc))) for sc in shapes],
+                                   vocab_size=2048)
+    rows = []
+    for name, cfg, batches in (("demo 4x256", dict(n_layer=4, n_head=4, n_embd=256), (1, 64)),
+                               ("paper 12x768", dict(n_layer=12, n_head=12, n_embd=768), (1, 16))):
+        torch.manual_seed(0)
+        model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, max_seq_len=4096, **cfg)).eval()
+        for batch in batches:
+            timing = {}
+            settings = SampleSettings(max_vertices=200, min_vertices=200, max_tokens=4096,
+                                      batch_size=batch, seed=0)
+            t0 = time.perf_counter()
+            samples = sample(model, tokenizer, batch, settings, timing=timing)
+            seconds = time.perf_counter() - t0
+            share = timing["grammar_s"] / (timing["grammar_s"] + timing["model_s"])
+            rows.append((name, batch, timing["tokens"], timing["tokens"] / seconds,
+                         seconds / batch, share * 100,
+                         sum(s.psc.n_vertices for s in samples) / batch))
+            print(rows[-1], flush=True)
+    lines = ["# Generation speed (CPU, untrained models, constrained sampler)", "",
+             f"Command: `python experiments/bench_generate.py` on {machine()}, torch "
+             f"{torch.__version__}, {torch.get_num_threads()} threads, vocabulary "
+             f"{tokenizer.vocab_size}.", "",
+             "| model | batch | tokens | tokens/s | s per shape | grammar share % | vertices |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {n} | {b} | {t} | {r:.0f} | {s:.2f} | {g:.1f} | {v:.0f} |"
+              for n, b, t, r, s, g, v in rows]
+    lines += ["", "On a GPU a batch-64 step of 12x768 takes a few ms, so the per-sequence "
+              "sampler work (the grammar share here, per token) decides the GPU figure; "
+              "`experiments/gpu_check.py` measures it there."]
+    (ROOT / "experiments" / "results" / "bench_generate.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
