@@ -9,6 +9,8 @@
    bf16 autocast at the paper's batch (about 60 sequences of ~1k tokens per GPU: 8 rows
    of 8,192 tokens, 8 documents per row), with the "auto" backend, eager and compiled:
    tokens/s and MFU = (6 N + 12 L d T_doc) tokens/s / peak bf16 FLOP/s.
+3. Constrained generation with the 12x768 model at batch 64 (200-vertex shapes): seconds
+   per shape (paper: about 60 s; target <= 2 s amortized) and the sampler's CPU share.
 Prints a markdown report and writes it to --out. On a machine without CUDA it says so
 and exits 0 without numbers.
 """
@@ -23,6 +25,8 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
+GEN_HEADER = "| model | batch | vertices | tokens | tokens/s | s per shape | sampler share |"
+GEN_RULE = "|---|---|---|---|---|---|---|"
 PEAK_BF16 = {"H100": 989e12, "H200": 989e12, "A100": 312e12, "L40S": 362e12, "A10": 125e12}
 
 
@@ -109,6 +113,34 @@ def train_speed(lines, device, compile_model, steps=8, size=(12, 12, 768, 8, 819
                  f"{tokens_per_s:,.0f} | {mfu * 100:.1f}% | {memory:.1f} |")
 
 
+def generation_speed(lines, device, batch=64, n_vertices=200, size=(12, 12, 768)):
+    """Seconds per shape for constrained sampling of `batch` shapes of `n_vertices`."""
+    from armesh.bpe import BPETokenizer
+    from armesh.data.procedural import generate
+    from armesh.gslim import encode
+    from armesh.model import GPT, GPTConfig, autocast_context
+    from armesh.sample import SampleSettings, sample
+    from armesh.tokens import encode_psc, split_segments
+
+    shapes = [generate(c, k) for c in ("chair", "table", "bench", "lamp") for k in range(6)]
+    tokenizer = BPETokenizer.train([split_segments(*encode_psc(encode(sc))) for sc in shapes],
+                                   vocab_size=16384)
+    n_layer, n_head, n_embd = size
+    model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, n_layer=n_layer, n_head=n_head,
+                          n_embd=n_embd, max_seq_len=8192)).to(device).eval()
+    settings = SampleSettings(max_vertices=n_vertices, min_vertices=n_vertices,
+                              max_tokens=8192, batch_size=batch)
+    timing = {}
+    t0 = time.perf_counter()
+    with autocast_context(device):
+        samples = sample(model, tokenizer, batch, settings, device=device, timing=timing)
+    seconds = time.perf_counter() - t0
+    share = timing["grammar_s"] / max(1e-9, timing["grammar_s"] + timing["model_s"])
+    lines.append(f"| {n_layer}x{n_embd} | {batch} | {n_vertices} | {timing['tokens']} | "
+                 f"{timing['tokens'] / seconds:,.0f} | {seconds / batch:.3f} | {share * 100:.1f}% |")
+    assert all(s.psc.n_vertices == n_vertices for s in samples if s.stop == "vertices")
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default="experiments/results/gpu_check.md")
@@ -120,6 +152,8 @@ def main():
         check_backends(lines, torch.device("cpu"), context=256)
         lines += ["| mode | step s | tokens/s | MFU | peak GiB |", "|---|---|---|---|---|"]
         train_speed(lines, torch.device("cpu"), False, steps=1, size=(2, 2, 64, 1, 512))
+        lines += ["", GEN_HEADER, GEN_RULE]
+        generation_speed(lines, torch.device("cpu"), batch=2, n_vertices=10, size=(2, 2, 64))
         print("\n".join(lines))
         return 0
     if not torch.cuda.is_available():
@@ -140,6 +174,12 @@ def main():
         except Exception as exc:
             lines.append(f"| {'compiled' if compile_model else 'eager'} | failed: "
                          f"{type(exc).__name__}: {str(exc)[:100]} | | | |")
+    lines += ["", "## Constrained generation (untrained weights, EOS held back to the vertex "
+              "count)", "", GEN_HEADER, GEN_RULE]
+    try:
+        generation_speed(lines, device)
+    except Exception as exc:
+        lines.append(f"| failed: {type(exc).__name__}: {str(exc)[:100]} | | | | | | |")
     lines += ["", f"Total {time.time() - t0:.0f} s. MFU counts 6N + 12 L d T_doc FLOPs per token "
               f"against {peak_flops(name) or 'unknown'} peak bf16 FLOP/s."]
     report = "\n".join(lines) + "\n"

@@ -156,6 +156,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
     budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
     cache = model.new_cache(len(rows), budget, device=device)
     prefix = torch.tensor([row.ids for row in rows], device=device)
+    starts = _first_tokens(tokenizer)
     clock = time.perf_counter()
     logits = model(prefix, kv_cache=cache)[:, -1]
     while any(row.stop is None for row in rows):
@@ -176,13 +177,13 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
             row.allow_eos = row.grammar.n_vertices >= settings.min_vertices
             token = _first_valid(row, shortlist.indices[r].tolist(),
                                  shortlist.values[r].tolist(), tokenizer)
-            if token is None:
-                fallback = logits[r].float().cpu() / settings.temperature + gumbel[r]
-                token = _first_valid(row, torch.argsort(perturbed[r], descending=True).tolist(),
-                                     None, tokenizer, skip_infinite=perturbed[r])
+            if token is None:  # a miss: only entries whose first base token fits can
+                candidates = _starting_with(row.grammar.allowed(), tokenizer, starts)
+                token = _first_valid(row, _ordered(candidates, perturbed[r]), None, tokenizer,
+                                     skip_infinite=perturbed[r])
                 if token is None:  # outside top-k / top-p: the unfiltered order
-                    token = _first_valid(row, torch.argsort(fallback, descending=True).tolist(),
-                                         None, tokenizer)
+                    fallback = logits[r].float().cpu() / settings.temperature + gumbel[r]
+                    token = _first_valid(row, _ordered(candidates, fallback), None, tokenizer)
             if token is None:
                 raise RuntimeError("no vocabulary entry fits the grammar "
                                    "(the tokenizer's alphabet is incomplete)")
@@ -200,6 +201,24 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
     return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
                    row.category) for row in rows]
+
+
+def _first_tokens(tokenizer):
+    """Base token -> vocabulary entries whose expansion starts with it."""
+    starts = {}
+    for token, run in enumerate(tokenizer.expansions):
+        starts.setdefault(run[0], []).append(token)
+    starts[EOS] = [tokenizer.eos_id]
+    return {b: torch.tensor(ids) for b, ids in starts.items()}
+
+
+def _starting_with(allowed, tokenizer, starts):
+    parts = [starts[b] for b in allowed if b in starts]
+    return torch.cat(parts) if parts else torch.zeros(0, dtype=torch.long)
+
+
+def _ordered(candidates, scores):
+    return candidates[torch.argsort(scores[candidates], descending=True)].tolist()
 
 
 def _first_valid(row, order, values, tokenizer, skip_infinite=None):
