@@ -2,8 +2,8 @@
 
     python experiments/bench_generate.py
 
-An untrained model of each size samples procedural-furniture-sized shapes (up to 200
-vertices, EOS not allowed earlier) with the demo tokenizer's vocabulary; batch 1 and
+An untrained model of each size samples procedural-furniture-sized shapes (60 vertices,
+EOS not allowed earlier) with the demo tokenizer's vocabulary; batch 1 and
 batch 16/64. "grammar share" is the sampler's own time (Gumbel order, candidate checks
 against the grammar, bookkeeping) over the whole. Writes experiments/results/bench_generate.md.
 """
@@ -35,7 +35,7 @@ def main():
         model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, max_seq_len=4096, **cfg)).eval()
         for batch in batches:
             timing = {}
-            settings = SampleSettings(max_vertices=200, min_vertices=200, max_tokens=4096,
+            settings = SampleSettings(max_vertices=60, min_vertices=60, max_tokens=4096,
                                       batch_size=batch, seed=0)
             t0 = time.perf_counter()
             samples = sample(model, tokenizer, batch, settings, timing=timing)

@@ -140,3 +140,26 @@ def test_resume_from_checkpoint(tmp_path, data_paths):
         cfg.ckpt_path = str(last)
     train(cfg)
     assert torch.load(last, map_location="cpu", weights_only=False)["global_step"] == 3
+
+
+def test_sample_metrics_callback_logs_per_ratio(tmp_path, data_paths):
+    from armesh.callbacks import SampleMetrics
+
+    cfg = real_steps(compose_tiny("demo", tmp_path, data_paths), 2)
+    with open_dict(cfg):
+        cfg.callbacks.sample_metrics = {
+            "_target_": "armesh.callbacks.SampleMetrics", "n_samples": 3, "n_reference": 4,
+            "max_vertices": 6, "max_tokens": 400, "points": 256,
+            "output_dir": str(tmp_path / "out")}
+        cfg.trainer.val_check_interval = None
+        cfg.trainer.check_val_every_n_epoch = 1
+        cfg.trainer.max_steps = -1
+        cfg.trainer.max_epochs = 1
+        cfg.callbacks.checkpoint.every_n_train_steps = None
+    train(cfg)
+    metrics = (tmp_path / "out" / "csv").rglob("metrics.csv")
+    header = next(metrics).read_text().splitlines()[0]
+    for tag in ("r010", "r020", "r050", "r100"):
+        assert f"val/cov_cd_pct_{tag}" in header and f"val/1nna_cd_pct_{tag}" in header
+    assert list((tmp_path / "out" / "samples").glob("epoch*.png"))
+    assert SampleMetrics().ratios == (0.1, 0.2, 0.5, 1.0)
