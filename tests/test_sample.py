@@ -89,3 +89,6 @@ def test_bad_arguments(tokenizer, untrained):
         sample(untrained, tokenizer, 1, category=9, n_categories=4)
     with pytest.raises(ValueError, match="temperature"):
         SampleSettings(temperature=0)
+    assert SampleSettings(stop_ratio=0.25, expected_vertices=40).max_vertices == 10
+    with pytest.raises(ValueError, match="expected_vertices"):
+        SampleSettings(stop_ratio=0.5)

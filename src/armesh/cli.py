@@ -312,7 +312,8 @@ def cmd_generate(args):
     settings = SampleSettings(temperature=args.temperature, top_k=args.top_k, top_p=args.top_p,
                               max_tokens=args.max_tokens, max_vertices=args.max_vertices,
                               min_vertices=args.min_vertices, seed=args.seed,
-                              batch_size=args.batch_size)
+                              batch_size=args.batch_size, stop_ratio=args.stop_ratio,
+                              expected_vertices=args.expected_vertices)
     with tqdm(total=args.n, desc="samples", unit="shape", disable=args.quiet) as bar:
         samples = sample(model, tokenizer, args.n, settings, category=category,
                          n_categories=n_categories, device=args.device, progress=bar)
@@ -401,7 +402,9 @@ def cmd_evaluate(args):
         row = {"ratio": r, **mmd_cov_1nna(sample_point_clouds(lods, n=args.points), ref_clouds),
                "vertices": float(np.mean([c.n_vertices for c in lods])),
                "triangles": float(np.mean([c.n_triangles for c in lods])),
-               "raw_tokens": float(np.mean([p.raw_tokens() * r for p in pscs]))}
+               "raw_tokens": float(np.mean([sum(9 + len(x.topo) for x in
+                                                p.splits[:p.n_splits_for(ratio=r)])
+                                            for p in pscs]))}
         if ref_images is not None:
             from .render import render
 
@@ -412,14 +415,14 @@ def cmd_evaluate(args):
     note = ("FID/KID skipped: " + (features.reason if features is not None else "--no-fid")
             if ref_images is None else "FID/KID on 4 fixed views at 128 px (see armesh.render)")
     lines = [f"# Evaluation of {len(pscs)} samples against {len(references)} references", "",
-             note, "", "| % steps | COV % | MMD x1e3 | 1-NNA % | FID | KID x1e3 | |V| | |F| |",
-             "|---|---|---|---|---|---|---|---|"]
+             note, "", "| % steps | COV % | MMD x1e3 | 1-NNA % | FID | KID x1e3 | |V| | |F| | "
+             "raw tokens |", "|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         fid = f"{row['fid']:.1f}" if "fid" in row else "-"
         kid = f"{row['kid_mean'] * 1e3:.2f}" if "kid_mean" in row else "-"
         lines.append(f"| {row['ratio'] * 100:g} | {row['cov_cd_pct']:.1f} | "
                      f"{row['mmd_cd_x1e3']:.2f} | {row['1nna_cd_pct']:.1f} | {fid} | {kid} | "
-                     f"{row['vertices']:.0f} | {row['triangles']:.0f} |")
+                     f"{row['vertices']:.0f} | {row['triangles']:.0f} | {row['raw_tokens']:.0f} |")
     out = Path(args.output or args.samples)
     with atomic_write(out / "evaluation.md", "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -537,6 +540,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-tokens", type=int, help="token budget per shape")
     p.add_argument("--max-vertices", type=int, help="stop each shape at this vertex count")
     p.add_argument("--min-vertices", type=int, default=0, help="no EOS before this vertex count")
+    p.add_argument("--stop-ratio", type=float,
+                   help="stop at this fraction of --expected-vertices (early stop at a LOD)")
+    p.add_argument("--expected-vertices", type=int, help="the full shapes' vertex count")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")

@@ -44,6 +44,8 @@ class SampleSettings:
     max_tokens: int | None = None  # model tokens per sequence, BOS included
     max_vertices: int | None = None  # stop a shape once it has this many vertices
     min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices
+    stop_ratio: float | None = None  # stop at this fraction of `expected_vertices`
+    expected_vertices: int | None = None  # e.g. the training shapes' mean vertex count
     seed: int = 0
     batch_size: int = 64
 
@@ -52,6 +54,11 @@ class SampleSettings:
             raise ValueError("temperature must be > 0")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
+        if self.stop_ratio is not None:
+            if not self.expected_vertices or not 0 < self.stop_ratio <= 1:
+                raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")
+            by_ratio = max(1, round(self.stop_ratio * self.expected_vertices))
+            self.max_vertices = min(self.max_vertices or by_ratio, by_ratio)
 
 
 @dataclass
