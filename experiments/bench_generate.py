@@ -1,15 +1,18 @@
 """Generation speed on this machine: tokens/s, seconds per shape, share of grammar work.
 
-    python experiments/bench_generate.py
+    python experiments/bench_generate.py [--checkpoint CKPT]
 
 An untrained model of each size samples procedural-furniture-sized shapes (60 vertices,
 EOS not allowed earlier) with the demo tokenizer's vocabulary; batch 1 and
 batch 16/64. "grammar share" is the sampler's own time (Gumbel order, candidate checks
-against the grammar, bookkeeping) over the whole. Writes experiments/results/bench_generate.md.
+against the grammar, bookkeeping) over the whole. Writes experiments/results/bench_generate.md;
+with --checkpoint (e.g. the demo's last.ckpt) the trained model and its tokenizer are
+measured instead, at batch 1 and 64, into bench_generate_trained.md.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import torch
@@ -17,12 +20,57 @@ import torch
 from _shared import ROOT, machine
 
 
+def run(name, model, tokenizer, batch, n_categories=0):
+    from armesh.sample import SampleSettings, sample
+
+    timing = {}
+    settings = SampleSettings(max_vertices=60, min_vertices=60, max_tokens=4096,
+                              batch_size=batch, seed=0)
+    t0 = time.perf_counter()
+    samples = sample(model, tokenizer, batch, settings, timing=timing,
+                     category=0 if n_categories else None, n_categories=n_categories)
+    seconds = time.perf_counter() - t0
+    share = timing["grammar_s"] / (timing["grammar_s"] + timing["model_s"])
+    row = (name, batch, timing["tokens"], timing["tokens"] / seconds, seconds / batch,
+           share * 100, sum(s.psc.n_vertices for s in samples) / batch)
+    print(row, flush=True)
+    return row
+
+
+def write(rows, path, title, vocab):
+    lines = [f"# {title}", "",
+             f"Command: `python experiments/bench_generate.py` on {machine()}, torch "
+             f"{torch.__version__}, {torch.get_num_threads()} threads, vocabulary {vocab}.", "",
+             "| model | batch | tokens | tokens/s | s per shape | grammar share % | vertices |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {n} | {b} | {t} | {r:.0f} | {s:.2f} | {g:.1f} | {v:.0f} |"
+              for n, b, t, r, s, g, v in rows]
+    lines += ["", "On a GPU a batch-64 step of 12x768 takes a few ms, so the per-sequence "
+              "sampler work (the grammar share here, per token) decides the GPU figure; "
+              "`experiments/gpu_check.py` measures it there."]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def trained(checkpoint):
+    from armesh.sample import load_checkpoint
+
+    model, tokenizer, info = load_checkpoint(checkpoint)
+    n_categories = int(info.get("n_categories", 0))
+    rows = [run("demo (trained)", model, tokenizer, b, n_categories) for b in (1, 64)]
+    write(rows, ROOT / "experiments" / "results" / "bench_generate_trained.md",
+          f"Generation speed (CPU, trained checkpoint {checkpoint})", tokenizer.vocab_size)
+
+
 def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--checkpoint")
+    args = parser.parse_args()
+    if args.checkpoint:
+        return trained(args.checkpoint)
     from armesh.bpe import BPETokenizer
     from armesh.data.procedural import generate
     from armesh.gslim import encode
     from armesh.model import GPT, GPTConfig
-    from armesh.sample import SampleSettings, sample
     from armesh.tokens import encode_psc, split_segments
 
     shapes = [generate(c, s) for c in ("chair", "table", "bench", "lamp") for s in range(6)]
@@ -33,31 +81,9 @@ def main():
                                ("paper 12x768", dict(n_layer=12, n_head=12, n_embd=768), (1, 16))):
         torch.manual_seed(0)
         model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, max_seq_len=4096, **cfg)).eval()
-        for batch in batches:
-            timing = {}
-            settings = SampleSettings(max_vertices=60, min_vertices=60, max_tokens=4096,
-                                      batch_size=batch, seed=0)
-            t0 = time.perf_counter()
-            samples = sample(model, tokenizer, batch, settings, timing=timing)
-            seconds = time.perf_counter() - t0
-            share = timing["grammar_s"] / (timing["grammar_s"] + timing["model_s"])
-            rows.append((name, batch, timing["tokens"], timing["tokens"] / seconds,
-                         seconds / batch, share * 100,
-                         sum(s.psc.n_vertices for s in samples) / batch))
-            print(rows[-1], flush=True)
-    lines = ["# Generation speed (CPU, untrained models, constrained sampler)", "",
-             f"Command: `python experiments/bench_generate.py` on {machine()}, torch "
-             f"{torch.__version__}, {torch.get_num_threads()} threads, vocabulary "
-             f"{tokenizer.vocab_size}.", "",
-             "| model | batch | tokens | tokens/s | s per shape | grammar share % | vertices |",
-             "|---|---|---|---|---|---|---|"]
-    lines += [f"| {n} | {b} | {t} | {r:.0f} | {s:.2f} | {g:.1f} | {v:.0f} |"
-              for n, b, t, r, s, g, v in rows]
-    lines += ["", "On a GPU a batch-64 step of 12x768 takes a few ms, so the per-sequence "
-              "sampler work (the grammar share here, per token) decides the GPU figure; "
-              "`experiments/gpu_check.py` measures it there."]
-    (ROOT / "experiments" / "results" / "bench_generate.md").write_text("\n".join(lines) + "\n")
-
+        rows += [run(name, model, tokenizer, batch) for batch in batches]
+    write(rows, ROOT / "experiments" / "results" / "bench_generate.md",
+          "Generation speed (CPU, untrained models, constrained sampler)", tokenizer.vocab_size)
 
 if __name__ == "__main__":
     main()
