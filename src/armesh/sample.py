@@ -186,8 +186,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                                  shortlist.values[r].tolist(), tokenizer)
             if token is None:  # a miss: only entries whose first base token fits can
                 candidates = _starting_with(row.grammar.allowed(), tokenizer, starts)
-                token = _first_valid(row, _ordered(candidates, perturbed[r]), None, tokenizer,
-                                     skip_infinite=perturbed[r])
+                token = _first_valid(row, _ordered(candidates, perturbed[r]), None, tokenizer)
                 if token is None:  # outside top-k / top-p: the unfiltered order
                     fallback = logits[r].float().cpu() / settings.temperature + gumbel[r]
                     token = _first_valid(row, _ordered(candidates, fallback), None, tokenizer)
@@ -225,15 +224,17 @@ def _starting_with(allowed, tokenizer, starts):
 
 
 def _ordered(candidates, scores):
-    return candidates[torch.argsort(scores[candidates], descending=True)].tolist()
+    """Candidates with a finite score, best first."""
+    values = scores[candidates]
+    keep = torch.isfinite(values)
+    candidates, values = candidates[keep], values[keep]
+    return candidates[torch.argsort(values, descending=True)].tolist()
 
 
-def _first_valid(row, order, values, tokenizer, skip_infinite=None):
+def _first_valid(row, order, values, tokenizer):
     """Commit the first token of `order` whose expansion the grammar accepts."""
     for k, token in enumerate(order):
         if values is not None and values[k] == float("-inf"):
-            return None
-        if skip_infinite is not None and not torch.isfinite(skip_infinite[token]):
             return None  # sorted descending: the rest are filtered out too
         if token == tokenizer.eos_id and not row.allow_eos:
             continue
