@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armesh.complex import SimplicialComplex, canonical_rows, triangle_edges
+from armesh.complex import SimplicialComplex, canonical_rows
 from armesh.gslim import GSlim, GSlimSettings
 from armesh.psc import Replay, check_labels
 

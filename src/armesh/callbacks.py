@@ -13,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import lightning as L
-import torch
 
 __all__ = ["SampleMetrics"]
 
@@ -30,18 +29,10 @@ class SampleMetrics(L.Callback):
 
     def _reference_clouds(self, trainer):
         if self._references is None:
-            from .bpe import BPETokenizer
-            from .data.datamodule import TokenShards
+            from .data.datamodule import decoded_shapes
             from .metrics import sample_point_clouds
-            from .tokens import decode_tokens
 
-            dm = trainer.datamodule
-            tokenizer = BPETokenizer.load(dm.directory / "tokenizer.json")
-            shapes = []
-            for ids in TokenShards(dm.directory, "val", shuffle=False):
-                shapes.append(decode_tokens(tokenizer.decode(ids), dm.meta["n_categories"]).lod())
-                if len(shapes) >= self.n_reference:
-                    break
+            shapes = decoded_shapes(trainer.datamodule.directory, "val", self.n_reference)
             self._references = sample_point_clouds(shapes, n=self.points, seed=1) if shapes else None
         return self._references
 

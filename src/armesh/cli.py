@@ -358,15 +358,9 @@ def _reference_complexes(path):
     if not path.exists():
         raise CLIError(f"{path}: no such file or folder")
     if (path / "meta.json").exists():  # a preprocessing cache: decode its val sequences
-        from .bpe import BPETokenizer
-        from .data.datamodule import TokenShards
-        from .tokens import decode_tokens
-        import json as _json
+        from .data.datamodule import decoded_shapes
 
-        meta = _json.loads((path / "meta.json").read_text())
-        tokenizer = BPETokenizer.load(path / "tokenizer.json")
-        return [decode_tokens(tokenizer.decode(ids), meta["n_categories"]).lod()
-                for ids in TokenShards(path, "val", shuffle=False)]
+        return decoded_shapes(path, "val")
     files = sorted(p for p in path.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
                    or p.name.endswith(".psc.jsonl"))
     if not files:

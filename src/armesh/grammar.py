@@ -200,6 +200,10 @@ class Grammar:
         problem = self._why_not(token)
         if problem is not None:
             raise TokenError(f"token {self.n_tokens} (id {token}): {problem}")
+        self._advance(token)
+
+    def _advance(self, token: int) -> None:
+        """Apply an already checked token."""
         self._history.append(self._state())
         self.n_tokens += 1
         phase = self.phase
@@ -278,7 +282,7 @@ class Grammar:
             if self._why_not(token) is not None:
                 self.rollback(handle)
                 return False
-            self.push(token)
+            self._advance(token)  # checked just above: no second check
         return True
 
     def first_valid(self, candidates, expansions):

@@ -284,8 +284,7 @@ def clean(vertices, edges, triangles, *, merge_tolerance: float = 0.0, report=No
         used = np.zeros(len(vertices), dtype=bool)
         if len(vertices):
             used[np.unique(rep)] = True
-    merged_away = report.merged_vertices
-    report.unreferenced_vertices = int(len(vertices) - used.sum() - merged_away)
+    report.unreferenced_vertices = int(len(vertices) - used.sum() - report.merged_vertices)
     new_index = np.cumsum(used) - 1
     sc = SimplicialComplex.from_simplices(vertices[used], new_index[edges], new_index[tris])
     return sc

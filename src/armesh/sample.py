@@ -24,7 +24,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from .grammar import Grammar
@@ -115,7 +114,7 @@ def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Te
 class _Row:
     """One sequence being sampled: its grammar, its tokens, its last split boundary."""
 
-    def __init__(self, n_categories, category, tokenizer):
+    def __init__(self, n_categories, category, tokenizer, min_vertices=0):
         self.grammar = Grammar(n_categories)
         self.ids = [tokenizer.bos_id]
         self.grammar.push(BOS)
@@ -125,7 +124,7 @@ class _Row:
         self.boundary = None  # (number of ids, grammar handle) at the last boundary
         self.stop = None
         self.category = category
-        self.allow_eos = True
+        self.min_vertices = min_vertices  # EOS is held back until then
 
 
 def _expansion(token, tokenizer):
@@ -149,7 +148,7 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
     generator = torch.Generator(device="cpu").manual_seed(settings.seed)
     out = []
     for start in range(0, n, settings.batch_size):
-        rows = [_Row(n_categories, category, tokenizer)
+        rows = [_Row(n_categories, category, tokenizer, settings.min_vertices)
                 for _ in range(min(settings.batch_size, n - start))]
         out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                              start, timing if timing is not None else {})
@@ -181,7 +180,6 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
             if row.stop is not None:
                 step.append(tokenizer.pad_id)
                 continue
-            row.allow_eos = row.grammar.n_vertices >= settings.min_vertices
             token = _first_valid(row, shortlist.indices[r].tolist(),
                                  shortlist.values[r].tolist(), tokenizer)
             if token is None:  # a miss: only entries whose first base token fits can
@@ -236,7 +234,7 @@ def _first_valid(row, order, values, tokenizer):
     for k, token in enumerate(order):
         if values is not None and values[k] == float("-inf"):
             return None  # sorted descending: the rest are filtered out too
-        if token == tokenizer.eos_id and not row.allow_eos:
+        if token == tokenizer.eos_id and row.grammar.n_vertices < row.min_vertices:
             continue
         run = _expansion(token, tokenizer)
         if run is not None and row.grammar.push_run(run):

@@ -123,29 +123,10 @@ def split_segments(tokens: np.ndarray, segments: list) -> list[list[int]]:
     return [tokens[a:b].tolist() for a, b in segments]
 
 
-def iter_decode(tokens, n_categories: int = 0):
-    """Yield the decoded complex (a `Replay`) after the root and after every split.
+def _walk(tokens, n_categories: int):
+    """Push every token through a fresh grammar; yield (position, grammar) after each.
 
-    The same object is yielded each time, refined in place: copy what you keep.
-    Raises TokenError naming the token position and the broken rule."""
-    from .grammar import Grammar
-
-    grammar = Grammar(n_categories)
-    for token in np.asarray(tokens).tolist():
-        if grammar.done:
-            if token != PAD:
-                raise TokenError(f"token {grammar.n_tokens} (id {token}): only PAD after EOS")
-            continue
-        grammar.push(int(token))
-        if grammar.at_boundary:
-            yield grammar.replay
-    if not grammar.done:
-        where = "inside a split" if not grammar.at_boundary else "without EOS"
-        raise TokenError(f"sequence ends at token {grammar.n_tokens} {where} (truncated)")
-
-
-def decode_tokens(tokens, n_categories: int = 0) -> PSC:
-    """Base tokens -> PSC (root and splits), validated by the grammar."""
+    PAD is accepted only after EOS; a sequence without EOS is truncated: TokenError."""
     from .grammar import Grammar
 
     grammar = Grammar(n_categories)
@@ -155,22 +136,35 @@ def decode_tokens(tokens, n_categories: int = 0) -> PSC:
                 raise TokenError(f"token {position} (id {token}): only PAD after EOS")
             continue
         grammar.push(int(token))
+        yield position, grammar
     if not grammar.done:
         where = "inside a split" if not grammar.at_boundary else "without EOS"
         raise TokenError(f"sequence ends at token {grammar.n_tokens} {where} (truncated)")
+
+
+def iter_decode(tokens, n_categories: int = 0):
+    """Yield the decoded complex (a `Replay`) after the root and after every split.
+
+    The same object is yielded each time, refined in place: copy what you keep.
+    Raises TokenError naming the token position and the broken rule."""
+    for _, grammar in _walk(tokens, n_categories):
+        if grammar.at_boundary:
+            yield grammar.replay
+
+
+def decode_tokens(tokens, n_categories: int = 0) -> PSC:
+    """Base tokens -> PSC (root and splits), validated by the grammar."""
+    grammar = None
+    for _, grammar in _walk(tokens, n_categories):
+        pass
     return PSC(grammar.root, list(grammar.splits))
 
 
 def segments_of(tokens, n_categories: int = 0) -> list:
     """(start, stop) of the root and of each split in a base sequence, by parsing it."""
-    from .grammar import Grammar
-
-    grammar = Grammar(n_categories)
     bounds, start = [], None
-    for position, token in enumerate(np.asarray(tokens).tolist()):
-        if grammar.done:
-            break
-        grammar.push(int(token))
+    for position, grammar in _walk(tokens, n_categories):
+        token = int(tokens[position])
         if start is None and token not in (BOS, EOS) and token < CATEGORY0:
             start = position
         if grammar.at_boundary and start is not None:

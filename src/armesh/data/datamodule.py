@@ -26,7 +26,7 @@ except ImportError:  # the data code itself does not need Lightning
 from .preprocess import ShardError, verify_shards
 from .sources import DataError
 
-__all__ = ["TokenShards", "pack_rows", "ARMeshDataModule"]
+__all__ = ["TokenShards", "pack_rows", "decoded_shapes", "ARMeshDataModule"]
 
 IGNORE = -100
 
@@ -88,6 +88,20 @@ class TokenShards(IterableDataset):
                 yield buffer.pop(rng.randrange(len(buffer)))
         rng.shuffle(buffer)
         yield from buffer
+
+
+def decoded_shapes(directory, split="val", limit: int | None = None) -> list:
+    """The complexes a cache's sequences decode to (references for the metrics)."""
+    from itertools import islice
+
+    from ..bpe import BPETokenizer
+    from ..tokens import decode_tokens
+
+    directory = Path(directory)
+    meta = verify_shards(directory)
+    tokenizer = BPETokenizer.load(directory / "tokenizer.json")
+    sequences = islice(TokenShards(directory, split, shuffle=False), limit)
+    return [decode_tokens(tokenizer.decode(ids), meta["n_categories"]).lod() for ids in sequences]
 
 
 def pack_rows(sequences, context: int, rows: int):
