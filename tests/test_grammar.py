@@ -136,3 +136,35 @@ def test_bpe_level_mask_agrees_with_stepping_base_grammar():
         assert grammar.first_valid([vocab_id], bpe.expansions) == vocab_id
     grammar.push(EOS)
     assert grammar.done
+
+
+def test_kind_mask_never_rules_out_a_valid_entry():
+    from armesh.grammar import KindMask
+
+    rng = np.random.default_rng(5)
+    sc, _ = load(SHARED_MESHES / "suzanne.obj")
+    real, segments = encode_psc(encode(simplify_to(sc, 40)))
+    walks = [random_walk(rng, 12)[0] for _ in range(3)]
+    expansions = [(t,) for t in range(CATEGORY0)]
+    for tokens in [real, *walks]:  # runs cut from sequences, rule-breaking ones included
+        for _ in range(300):
+            i = int(rng.integers(1, len(tokens) - 1))
+            j = int(rng.integers(i + 1, min(len(tokens) - 1, i + 12) + 1))
+            expansions.append(tuple(tokens[i:j].tolist()))
+    kinds = KindMask(expansions, len(expansions), eos_id=EOS)
+    ruled_out = invalid = 0
+    for tokens in [real, *walks]:
+        grammar = Grammar()
+        grammar.push(BOS)
+        for token in tokens[1:].tolist():
+            for eos_ok in (True, False):
+                mask = kinds.mask(kinds.expected(grammar, eos_ok))
+                handle = grammar.snapshot()
+                for vocab_id, run in enumerate(expansions):
+                    valid = grammar.push_run(run) and (vocab_id != EOS or eos_ok)
+                    grammar.rollback(handle)
+                    assert mask[vocab_id] or not valid, (grammar.phase, run)
+                    invalid += not valid
+                    ruled_out += not valid and not mask[vocab_id]
+            grammar.push(token)
+    assert ruled_out > 0.95 * invalid, ruled_out / invalid  # it does the bulk of the work

@@ -9,7 +9,9 @@ complex decoded so far (a `Replay`), so every constraint is exact:
 - the paper's four rules: V0 forbids E3; an F0 triangle forbids E1 on its two edges
   through the split vertex, F1 forbids E0, F2 forbids E0 and E1 (E2 is always allowed,
   so a valid choice always exists);
-- EOS only at a split boundary, PAD only after EOS.
+- EOS only at a split boundary, PAD only after EOS;
+- optionally, vertices below `pinned` are only split without the midpoint flag, so they
+  keep their positions (refining a user's coarse mesh leaves its vertices in place).
 
 Every sequence it accepts decodes to a valid simplicial complex, and every prefix that
 ends at a split boundary is a valid level of detail. `snapshot()` / `rollback()` are
@@ -18,6 +20,9 @@ cheap (a saved tuple per token, an undo record per split) for backtracking decod
 Over BPE tokens (each standing for a run of base tokens), `VocabularyTrie` gives the
 mask of valid vocabulary entries by walking a trie of their expansions with pruning,
 and `Grammar.first_valid` checks a sampler's candidates in order, as the paper's DFS.
+`KindMask` is the cheap, vectorized half of that mask: it rules out every entry whose
+run of token kinds (vsid byte, fp16 byte, label kinds, flag) cannot follow the current
+state, cached per state pattern, so a sampler's candidates are nearly always valid.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from .psc import Replay, Split, V0, V1, E0, E1, E3, F0, F1, F2
 from .tokens import (BOS, BYTE0, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, FP16_HIGH_VALID,
                      MAX_VERTICES, MID0, PAD, TokenError, VLABEL0, fp16_from_bytes)
 
-__all__ = ["Grammar", "VocabularyTrie"]
+__all__ = ["Grammar", "VocabularyTrie", "KindMask"]
 
 (START, CATEGORY, ROOT, VSID_HI, VSID_LO, OFFSET, VLABEL, TRI, EDGE, MID,
  DONE) = range(11)
@@ -49,6 +54,7 @@ class Grammar:
         self.n_categories = n_categories
         self.vocab_size = CATEGORY0 + n_categories
         self.max_vertices = max_vertices
+        self.pinned = 0  # vertices below this id keep their position (no midpoint split)
         self.replay: Replay | None = None
         self.root = None
         self.splits: list[Split] = []  # the splits decoded so far
@@ -130,7 +136,7 @@ class Grammar:
             forbidden = self._forbidden_edge_labels(self.k)
             return [ELABEL0 + lab - E0 for lab in range(E0, E3 + 1) if lab not in forbidden]
         if phase == MID:
-            return [MID0, MID0 + 1]
+            return [MID0] if self.vsid < self.pinned else [MID0, MID0 + 1]
         return [PAD]
 
     def allowed_mask(self) -> np.ndarray:
@@ -187,6 +193,8 @@ class Grammar:
             return None
         if token in self.allowed():
             return None
+        if phase == MID and token == MID0 + 1:
+            return f"vertex {self.vsid} is pinned: it may only split without the midpoint flag"
         expected = PHASE_NAMES[phase]
         if phase == TRI:
             expected += f" {self.k + 1} of {len(self.star[1])}"
@@ -334,3 +342,97 @@ class VocabularyTrie:
             if self.children[child]:
                 self._walk(child, grammar, valid)
             grammar.rollback(handle)
+
+
+# token kinds of vocabulary entries (one code per base token of the expansion)
+(K_END, K_BYTE, K_FP16, K_FP16_LOW_ONLY, K_V0, K_V1, K_F, K_E012, K_E3, K_MID,
+ K_NEVER) = range(11)
+# what a state expects at a position: a code above, or one of these
+X_ANY, X_FP16_HIGH, X_FP16_LOW, X_V, X_E, X_E_NO3 = range(11, 17)
+_N_EXPECT = 17
+_COMPAT = np.zeros((_N_EXPECT, 11), dtype=bool)  # [expected, entry kind] -> fits
+_COMPAT[:, K_END] = True  # the entry has ended before this position
+_COMPAT[X_ANY, K_BYTE:K_NEVER] = True
+_COMPAT[K_BYTE, K_BYTE] = _COMPAT[K_MID, K_MID] = _COMPAT[K_F, K_F] = True
+_COMPAT[X_FP16_HIGH, K_FP16] = True
+_COMPAT[X_FP16_LOW, [K_FP16, K_FP16_LOW_ONLY]] = True
+_COMPAT[X_V, [K_V0, K_V1]] = True
+_COMPAT[X_E, [K_E012, K_E3]] = True
+_COMPAT[X_E_NO3, K_E012] = True
+_OFFSET_EXPECT = [X_FP16_HIGH] * 3 + [X_FP16_LOW] * 3
+
+
+def _kind(token: int) -> int:
+    if BYTE0 <= token < FP16_0:
+        return K_BYTE
+    if FP16_0 <= token < FP16_0 + 256:
+        return K_FP16 if FP16_HIGH_VALID[token - FP16_0] else K_FP16_LOW_ONLY
+    if token == VLABEL0 + V0:
+        return K_V0
+    if token == VLABEL0 + V1:
+        return K_V1
+    if FLABEL0 <= token < ELABEL0:
+        return K_F
+    if ELABEL0 <= token < MID0:
+        return K_E3 if token == ELABEL0 + E3 - E0 else K_E012
+    if token in (MID0, MID0 + 1):
+        return K_MID
+    return K_NEVER
+
+
+class KindMask:
+    """Vocabulary entries whose kinds of base tokens can follow a grammar state.
+
+    A state's pattern is what it expects position by position (`expected`): the rest of
+    the current split, the next split's vsid, offset and vertex label, then anything.
+    Matching an entry's kinds against it rules out wrong phases, wrong label counts,
+    inf/NaN high bytes, E3 after V0 and EOS where it may not come; it does not check
+    vsid ranges or the triangle-edge rules (`Grammar.push_run` does). Masks are cached per
+    pattern: a few hundred patterns cover a whole sampling run."""
+
+    def __init__(self, expansions, vocab_size: int, eos_id: int):
+        width = max(len(run) for run in expansions)
+        kinds = np.full((vocab_size, width), K_END, dtype=np.int8)
+        kinds[len(expansions):, 0] = K_NEVER  # BOS, EOS, PAD, categories
+        for i, run in enumerate(expansions):
+            codes = [_kind(t) for t in run]
+            if K_V0 in codes and K_E3 in codes[codes.index(K_V0):]:
+                codes = [K_NEVER] * len(codes)  # rule 1 broken inside the entry itself
+            kinds[i, :len(codes)] = codes
+        self.kinds, self.width, self.eos_id = kinds, width, eos_id
+        self._cache: dict = {}
+
+    def expected(self, grammar: Grammar, eos_ok: bool = True) -> tuple:
+        """The pattern of `grammar`'s state (hashable), `width` positions long."""
+        phase, k = grammar.phase, grammar.k
+        boundary = [K_BYTE, K_BYTE, *_OFFSET_EXPECT, X_V]
+        if phase == ROOT:
+            out = _OFFSET_EXPECT[k:] + boundary
+        elif phase == VSID_HI:
+            out = boundary
+        elif phase == VSID_LO:
+            out = boundary[1:]
+        else:
+            n_tri, n_edge = len(grammar.star[1]), len(grammar.star[0])
+            e = X_E_NO3 if phase in (TRI, EDGE) and grammar.vlabel == V0 else X_E
+            labels = [X_V] if phase in (OFFSET, VLABEL) else []
+            labels += [K_F] * (n_tri - len(grammar._tri_labels))
+            labels += [e] * (n_edge - len(grammar._edge_labels)) + [K_MID]
+            if phase == OFFSET:
+                out = _OFFSET_EXPECT[k:] + labels + boundary
+            elif phase == MID:
+                out = [K_MID] + boundary
+            else:
+                out = labels + boundary
+        out = out[:self.width] + [X_ANY] * (self.width - len(out))
+        return (tuple(out), eos_ok and phase == VSID_HI)
+
+    def mask(self, pattern) -> np.ndarray:
+        """Boolean mask over the vocabulary for a pattern from `expected` (cached)."""
+        cached = self._cache.get(pattern)
+        if cached is None:
+            expect, eos_ok = pattern
+            cached = _COMPAT[np.asarray(expect)[None, :], self.kinds].all(axis=1)
+            cached[self.eos_id] = eos_ok
+            self._cache[pattern] = cached
+        return cached

@@ -1,11 +1,15 @@
 """Constrained autoregressive sampling: every output decodes to a valid complex.
 
-Per step and per sequence the sampler draws Gumbel noise once, orders the vocabulary by
-perturbed score (temperature, top-k and top-p applied first) and takes the first entry
-whose whole base-token expansion the grammar accepts. The first valid entry in a
-Gumbel-perturbed order is an exact sample from the model's distribution restricted to
-the valid entries, so this is sampling with invalid tokens masked out, without paying
-for a full-vocabulary mask (`VocabularyTrie.mask` costs ~10 ms; a candidate check ~17 us).
+Per step, on the device and for the whole batch, the logits of entries whose kinds of
+base tokens cannot follow each sequence's state are masked out (`KindMask`, cached per
+state pattern), temperature, top-k and top-p are applied, and SHORTLIST independent
+draws are made per sequence. On the host each sequence takes the first draw whose whole
+base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
+the part the kind mask leaves to it). Independent draws until the first valid one are
+rejection sampling, an exact sample from the model's distribution restricted to the
+valid entries; in the rare case that all draws are invalid, a Gumbel-perturbed order over
+the entries whose first base token fits gives the same distribution exactly. No
+full-vocabulary grammar mask is paid for (`VocabularyTrie.mask` costs ~10 ms).
 
 A token is checked against the grammar before it enters the KV cache, and every base
 symbol is itself a vocabulary entry, so a valid continuation always exists and no
@@ -26,7 +30,7 @@ from pathlib import Path
 
 import torch
 
-from .grammar import Grammar
+from .grammar import Grammar, KindMask
 from .psc import PSC
 from .tokens import BOS, CATEGORY0, EOS
 
@@ -114,7 +118,8 @@ def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Te
 class _Row:
     """One sequence being sampled: its grammar, its tokens, its last split boundary."""
 
-    def __init__(self, n_categories, category, tokenizer, min_vertices=0):
+    def __init__(self, n_categories, category, tokenizer, min_vertices=0, prompt=(),
+                 pin_prompt=False):
         self.grammar = Grammar(n_categories)
         self.ids = [tokenizer.bos_id]
         self.grammar.push(BOS)
@@ -122,6 +127,18 @@ class _Row:
             self.ids.append(tokenizer.category_id(category))
             self.grammar.push(CATEGORY0 + category)
         self.boundary = None  # (number of ids, grammar handle) at the last boundary
+        for i, token in enumerate(prompt):
+            run = _expansion(int(token), tokenizer)
+            if run is None or run == (EOS,) or not self.grammar.push_run(run):
+                raise ValueError(f"prompt token {i} (id {int(token)}) does not fit the grammar")
+            self.ids.append(int(token))
+        if prompt is not None and len(prompt):
+            if not self.grammar.at_boundary:
+                raise ValueError("the prompt ends inside a split (it must end at a split "
+                                 "boundary)")
+            self.boundary = (len(self.ids), self.grammar.snapshot())
+            if pin_prompt:
+                self.grammar.pinned = self.grammar.n_vertices
         self.stop = None
         self.category = category
         self.min_vertices = min_vertices  # EOS is held back until then
@@ -138,17 +155,27 @@ def _expansion(token, tokenizer):
 @torch.inference_mode()
 def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings(),
            category: int | None = None, n_categories: int = 0, device="cpu",
-           on_level=None, progress=None, timing: dict | None = None) -> list[Sample]:
+           on_level=None, progress=None, timing: dict | None = None, prompt=None,
+           pin_prompt: bool = False) -> list[Sample]:
     """Sample `n` shapes (in batches of settings.batch_size).
 
+    `prompt` (model ids after BOS [category], ending at a split boundary) starts every
+    sequence, e.g. a coarse mesh to refine; with `pin_prompt` its vertices are never
+    split at a midpoint, so they keep their positions.
     `timing`, a dict, accumulates seconds in the model ("model_s") and in the sampler's
     own work, grammar checks included ("grammar_s"), and the tokens made ("tokens")."""
     if category is not None and not 0 <= category < n_categories:
         raise ValueError(f"category {category} out of range (the model has {n_categories})")
-    generator = torch.Generator(device="cpu").manual_seed(settings.seed)
+    prompt = [] if prompt is None else [int(t) for t in prompt]
+    budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+    if len(prompt) + 3 >= budget:
+        raise ValueError(f"the prompt has {len(prompt)} tokens: no room left in the "
+                         f"{budget}-token budget")
+    generator = torch.Generator(device=device).manual_seed(settings.seed)
     out = []
     for start in range(0, n, settings.batch_size):
-        rows = [_Row(n_categories, category, tokenizer, settings.min_vertices)
+        rows = [_Row(n_categories, category, tokenizer, settings.min_vertices, prompt,
+                     pin_prompt)
                 for _ in range(min(settings.batch_size, n - start))]
         out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                              start, timing if timing is not None else {})
@@ -163,31 +190,34 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
     cache = model.new_cache(len(rows), budget, device=device)
     prefix = torch.tensor([row.ids for row in rows], device=device)
     starts = _first_tokens(tokenizer)
+    masks = _MaskTable(tokenizer, device)
     clock = time.perf_counter()
     logits = model(prefix, kv_cache=cache)[:, -1]
     while any(row.stop is None for row in rows):
-        scores = _filtered_scores(logits, settings).cpu()  # .cpu() waits for the device
+        _sync(device)
         now = time.perf_counter()
         timing["model_s"] = timing.get("model_s", 0.0) + now - clock
         clock = now
-        gumbel = -torch.log(-torch.log(torch.rand(scores.shape, generator=generator)
-                                       .clamp_(1e-12, 1 - 1e-12)))
-        perturbed = scores + gumbel
-        # one batched top-k serves almost every row; the full order only on a miss
-        shortlist = torch.topk(perturbed, min(SHORTLIST, perturbed.shape[-1]), dim=-1)
+        # on the device: kind mask, filters, SHORTLIST draws per row for the whole batch;
+        # only the draws travel to the host
+        logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
+        scores = _filtered_scores(logits, settings)
+        draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
+                                  generator=generator).cpu().tolist()
         step = []
         for r, row in enumerate(rows):
             if row.stop is not None:
                 step.append(tokenizer.pad_id)
                 continue
-            token = _first_valid(row, shortlist.indices[r].tolist(),
-                                 shortlist.values[r].tolist(), tokenizer)
-            if token is None:  # a miss: only entries whose first base token fits can
+            token = _first_valid(row, dict.fromkeys(draws[r]), tokenizer)
+            if token is None:  # a miss: exact Gumbel order over the entries that can fit
                 candidates = _starting_with(row.grammar.allowed(), tokenizer, starts)
-                token = _first_valid(row, _ordered(candidates, perturbed[r]), None, tokenizer)
+                noise = _gumbel(scores.shape[-1], generator, device)
+                token = _first_valid(row, _ordered(candidates, (scores[r] + noise).cpu()),
+                                     tokenizer)
                 if token is None:  # outside top-k / top-p: the unfiltered order
-                    fallback = logits[r].float().cpu() / settings.temperature + gumbel[r]
-                    token = _first_valid(row, _ordered(candidates, fallback), None, tokenizer)
+                    fallback = (logits[r] / settings.temperature + noise).cpu()
+                    token = _first_valid(row, _ordered(candidates, fallback), tokenizer)
             if token is None:
                 raise RuntimeError("no vocabulary entry fits the grammar "
                                    "(the tokenizer's alphabet is incomplete)")
@@ -205,6 +235,38 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
     return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
                    row.category) for row in rows]
+
+
+def _sync(device):
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+class _MaskTable:
+    """`KindMask` patterns -> rows of one device tensor, so a batch's masks are a gather."""
+
+    def __init__(self, tokenizer, device):
+        self.kinds = KindMask(tokenizer.expansions, tokenizer.vocab_size, tokenizer.eos_id)
+        self.index: dict = {}
+        self.table = torch.zeros((64, tokenizer.vocab_size), dtype=torch.bool, device=device)
+        self.device = device
+
+    def rows(self, rows) -> torch.Tensor:
+        """(B, V) masks; finished rows get an all-true row (their token is ignored)."""
+        ids = [self._id(None if row.stop is not None else self.kinds.expected(
+            row.grammar, row.grammar.n_vertices >= row.min_vertices)) for row in rows]
+        return self.table[torch.tensor(ids, device=self.device)]
+
+    def _id(self, pattern):
+        found = self.index.get(pattern)
+        if found is None:
+            mask = (torch.ones(self.table.shape[1], dtype=torch.bool) if pattern is None
+                    else torch.from_numpy(self.kinds.mask(pattern)))
+            found = self.index[pattern] = len(self.index)
+            if found == len(self.table):  # doubling keeps the growth linear
+                self.table = torch.cat([self.table, torch.zeros_like(self.table)])
+            self.table[found] = mask.to(self.device)
+        return found
 
 
 def _first_tokens(tokenizer):
@@ -229,11 +291,9 @@ def _ordered(candidates, scores):
     return candidates[torch.argsort(values, descending=True)].tolist()
 
 
-def _first_valid(row, order, values, tokenizer):
+def _first_valid(row, order, tokenizer):
     """Commit the first token of `order` whose expansion the grammar accepts."""
-    for k, token in enumerate(order):
-        if values is not None and values[k] == float("-inf"):
-            return None  # sorted descending: the rest are filtered out too
+    for token in order:
         if token == tokenizer.eos_id and row.grammar.n_vertices < row.min_vertices:
             continue
         run = _expansion(token, tokenizer)
@@ -241,6 +301,11 @@ def _first_valid(row, order, values, tokenizer):
             row.ids.append(token)
             return token
     return None
+
+
+def _gumbel(n, generator, device):
+    uniform = torch.rand(n, generator=generator, device=device).clamp_(1e-12, 1 - 1e-12)
+    return -torch.log(-torch.log(uniform))
 
 
 def _after_token(row, index, tokenizer, settings, budget, on_level):
