@@ -61,3 +61,23 @@ def assert_valid(state):
     for t in tris:
         for e in triangle_edges(np.array([t])).tolist():
             assert tuple(e) in edge_set, "closure broken"
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory):
+    """A 2-step tiny demo model (real preprocessing, BPE and training), shared by tests."""
+    import subprocess
+    import sys
+
+    base = tmp_path_factory.mktemp("tiny_demo")
+    run = base / "run"
+    run.mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "armesh.train", "+experiment=demo", "model=tiny", "logger=csv",
+         "trainer.max_steps=2", "trainer.val_check_interval=1", "trainer.limit_val_batches=1",
+         "callbacks.checkpoint.every_n_train_steps=1", "data.source.n_per_category=2",
+         "data.vocab_size=700", "data.n_augment=0", f"paths.cache={base / 'cache'}",
+         "trainer.enable_progress_bar=false"],
+        cwd=run, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return next(run.glob("outputs/demo/*/checkpoints/last.ckpt"))

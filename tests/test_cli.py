@@ -162,23 +162,13 @@ def test_preprocess_command(tmp_path):
     assert code != 0 and "Traceback" not in err
 
 
-def test_generate_and_evaluate_end_to_end(tmp_path):
+def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     import json as _json
 
     from armesh.data.procedural import generate
     from armesh.io import save
 
-    run = tmp_path / "run"
-    run.mkdir()
-    code = subprocess.run(
-        [sys.executable, "-m", "armesh.train", "+experiment=demo", "model=tiny", "logger=csv",
-         "trainer.max_steps=2", "trainer.val_check_interval=1", "trainer.limit_val_batches=1",
-         "callbacks.checkpoint.every_n_train_steps=1", "data.source.n_per_category=2",
-         "data.vocab_size=700", "data.n_augment=0", f"paths.cache={tmp_path / 'cache'}",
-         "trainer.enable_progress_bar=false"],
-        cwd=run, capture_output=True, text=True).returncode
-    assert code == 0
-    ckpt = next(run.glob("outputs/demo/*/checkpoints/last.ckpt"))
+    ckpt = tiny_checkpoint
     samples = tmp_path / "samples"
     code, out, err = run_cli("generate", ckpt, "-n", "3", "--category", "chair", "-o", samples,
                              "--max-vertices", "12", "--min-vertices", "12", "-q")
@@ -186,6 +176,10 @@ def test_generate_and_evaluate_end_to_end(tmp_path):
     summary = _json.loads((samples / "samples.json").read_text())
     assert [d["vertices"] for d in summary] == [12, 12, 12]
     assert (samples / "contact_sheet.png").exists() and (samples / "sample_000_r050.obj").exists()
+    assert [d["viewer"] for d in summary] == [f"sample_00{i}.html" for i in range(3)]
+    assert all((samples / d["viewer"]).stat().st_size > 1000 for d in summary)
+    index = (samples / "index.html").read_text()
+    assert all(f'href="{d["viewer"]}"' in index for d in summary)
     reference = tmp_path / "reference"
     reference.mkdir()
     for k in range(4):
@@ -196,6 +190,14 @@ def test_generate_and_evaluate_end_to_end(tmp_path):
     rows = _json.loads((samples / "evaluation.json").read_text())["rows"]
     assert [r["ratio"] for r in rows] == [0.1, 0.2, 0.5, 1.0]
     assert all(0 <= r["cov_cd_pct"] <= 100 for r in rows)
+    assert "[sample_001](sample_001.html)" in (samples / "evaluation.md").read_text()
+    elsewhere = tmp_path / "report"  # links are relative to where the report is
+    code, out, err = run_cli("evaluate", samples, "--reference", reference, "--no-fid",
+                             "--points", "256", "--ratios", "1", "-o", elsewhere)
+    assert code == 0, err
+    viewers = _json.loads((elsewhere / "evaluation.json").read_text())["viewers"]
+    assert viewers[0] == "../samples/sample_000.html"
+    assert all((elsewhere / v).exists() for v in viewers)
     code, _, err = run_cli("generate", ckpt, "-n", "1", "--category", "sofa", "-o", samples)
     assert code != 0 and "chair" in err and "Traceback" not in err
     code, _, err = run_cli("generate", tmp_path / "none.ckpt", "-n", "1", "-o", samples)

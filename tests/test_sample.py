@@ -92,3 +92,41 @@ def test_bad_arguments(tokenizer, untrained):
     assert SampleSettings(stop_ratio=0.25, expected_vertices=40).max_vertices == 10
     with pytest.raises(ValueError, match="expected_vertices"):
         SampleSettings(stop_ratio=0.5)
+
+
+def test_prompt_is_kept_and_pinned_vertices_stay(tokenizer, untrained):
+    from armesh.gslim import simplify_to
+    from armesh.refine import make_prompt
+
+    coarse = simplify_to(generate("table", 3), 12)
+    prompt = make_prompt(coarse, tokenizer, category=1)
+    for pin in (True, False):
+        settings = SampleSettings(max_tokens=400, min_vertices=13, max_vertices=30, seed=4,
+                                  batch_size=8)
+        samples = sample(untrained, tokenizer, 8, settings, category=1, n_categories=4,
+                         prompt=prompt.ids, pin_prompt=pin)
+        check(samples, tokenizer)
+        prompt_level = prompt.psc.lod().vertices
+        moved = []
+        for s in samples:
+            assert s.ids[2:2 + len(prompt.ids)] == prompt.ids
+            assert s.psc.n_vertices > 12
+            assert s.psc.splits[:11] == decode_tokens(
+                tokenizer.decode(np.array(s.ids)), 4).splits[:11]
+            final = s.psc.lod().vertices[:12]
+            at_prompt = s.psc.lod(n_vertices=12).vertices
+            assert np.abs(at_prompt - prompt_level).max() < 1e-3  # fp16 offsets only
+            moved.append(np.abs(final - at_prompt).max())
+            if pin:
+                assert not any(sp.midpoint for sp in s.psc.splits[11:] if sp.vsid < 12)
+        assert (max(moved) == 0.0) == pin  # an untrained model moves them when allowed
+
+
+def test_bad_prompt(tokenizer, untrained):
+    settings = SampleSettings(max_tokens=100)
+    with pytest.raises(ValueError, match="does not fit the grammar"):
+        sample(untrained, tokenizer, 1, settings, category=0, n_categories=4,
+               prompt=[tokenizer.eos_id])
+    with pytest.raises(ValueError, match="no room"):
+        sample(untrained, tokenizer, 1, settings, category=0, n_categories=4,
+               prompt=[0] * 200)

@@ -297,6 +297,7 @@ def cmd_generate(args):
 
     from .io import atomic_write, save
     from .sample import SampleSettings, load_checkpoint, sample
+    from .viewer import write_index, write_viewer
 
     ratios = _ratios(args.ratios)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
@@ -327,8 +328,10 @@ def cmd_generate(args):
         s.psc.save(f"{stem}.psc.jsonl")
         for r in ratios:
             save(f"{stem}_r{round(r * 100):03d}.obj", s.psc.lod(ratio=r))
+        write_viewer(s.psc, f"{stem}.html", title=f"sample {i}")
         summary.append({"sample": i, "stop": s.stop, "tokens": len(s.ids),
-                        "vertices": s.psc.n_vertices, "triangles": s.psc.lod().n_triangles})
+                        "vertices": s.psc.n_vertices, "triangles": s.psc.lod().n_triangles,
+                        "viewer": f"{stem.name}.html"})
         if not args.no_render:
             from .render import lod_strip, render, save_png
 
@@ -344,6 +347,8 @@ def cmd_generate(args):
                                labels=[f"{d['sample']}: {d['vertices']} v" for d in summary]))
     with atomic_write(out / "samples.json", "w") as f:
         _json.dump(summary, f, indent=1)
+    write_index(out / "index.html", [(f"sample {d['sample']}: {d['vertices']} vertices",
+                                      d["viewer"]) for d in summary], "armesh samples")
     print(f"{len(samples)} samples -> {out} (stops: "
           + ", ".join(f"{k} {sum(d['stop'] == k for d in summary)}"
                       for k in ("eos", "vertices", "budget")) + ")")
@@ -366,6 +371,24 @@ def _reference_complexes(path):
     if not files:
         raise CLIError(f"{path}: no meshes or PSC files")
     return [PSC.load(f).lod() if f.name.endswith(".psc.jsonl") else load(f)[0] for f in files]
+
+
+def _relative(path: Path, start: Path) -> str:
+    import os
+
+    return Path(os.path.relpath(path.resolve(), start.resolve())).as_posix()
+
+
+def _viewer_for(psc_file: Path, psc, out: Path) -> Path:
+    """The sample's viewer page beside it (from generate), else one written to `out`."""
+    from .viewer import write_viewer
+
+    name = psc_file.name.removesuffix(".psc.jsonl") + ".html"
+    if (psc_file.parent / name).exists():
+        return psc_file.parent / name
+    out.mkdir(parents=True, exist_ok=True)
+    write_viewer(psc, out / name, title=name.removesuffix(".html"))
+    return out / name
 
 
 def cmd_evaluate(args):
@@ -418,10 +441,15 @@ def cmd_evaluate(args):
                      f"{row['mmd_cd_x1e3']:.2f} | {row['1nna_cd_pct']:.1f} | {fid} | {kid} | "
                      f"{row['vertices']:.0f} | {row['triangles']:.0f} | {row['raw_tokens']:.0f} |")
     out = Path(args.output or args.samples)
+    viewers = [_relative(_viewer_for(f, psc, out), out) for f, psc in zip(files, pscs)]
+    lines += ["", "Samples (level-of-detail viewers): "
+              + ", ".join(f"[{f.name.removesuffix('.psc.jsonl')}]({v})"
+                          for f, v in zip(files, viewers))]
     with atomic_write(out / "evaluation.md", "w") as f:
         f.write("\n".join(lines) + "\n")
     with atomic_write(out / "evaluation.json", "w") as f:
-        _json.dump({"rows": rows, "note": note}, f, indent=1, default=float)
+        _json.dump({"rows": rows, "note": note, "viewers": viewers}, f, indent=1,
+                   default=float)
     print("\n".join(lines))
 
 
@@ -558,6 +586,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="demo_out")
     _add_gslim_options(p)
     p.set_defaults(func=cmd_demo)
+
+    from .cli_apps import add_parsers
+
+    add_parsers(sub)
     return parser
 
 

@@ -1,0 +1,150 @@
+"""The application commands of `armesh`: refine, skeleton, edit and view.
+
+Kept apart from `armesh.cli` (the data and model commands) so each file stays short;
+`armesh.cli.build_parser` adds these parsers and reports their errors the same way.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+class AppError(ValueError):
+    """A problem with the user's input, reported in one line by `armesh.cli.main`."""
+
+
+# ------------------------------------------------------------------ refine
+def cmd_refine(args):
+    import numpy as np
+    from tqdm import tqdm
+
+    from .io import atomic_write, load, normalize_unit_cube, save
+    from .refine import make_prompt, refine, to_frame
+    from .sample import SampleSettings, load_checkpoint
+    from .viewer import write_viewer
+
+    coarse, report = load(args.coarse)
+    model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
+    category, n_categories = _category(args.category, info)
+    prompt = make_prompt(coarse, tokenizer, info.get("penalties") or (1.0, 1.0, 1.0), category)
+    m = prompt.n_vertices
+    budget = min(args.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+    if len(prompt.ids) + 3 >= budget:
+        raise AppError(f"{args.coarse}: its {m} vertices take {len(prompt.ids)} tokens, the "
+                       f"model's budget is {budget}: give a coarser input (armesh simplify "
+                       f"--vertices N)")
+    if args.ratio is not None and args.ratio <= 1:
+        raise AppError(f"--ratio must be > 1 (a multiple of the input's {m} vertices)")
+    target = round(args.ratio * m) if args.ratio is not None else args.max_vertices
+    settings = SampleSettings(temperature=args.temperature, top_k=args.top_k, top_p=args.top_p,
+                              max_tokens=args.max_tokens, max_vertices=target,
+                              min_vertices=m + 1, seed=args.seed, batch_size=args.batch_size)
+    try:
+        with tqdm(total=args.n, desc="refinements", unit="shape", disable=args.quiet) as bar:
+            samples = refine(model, tokenizer, prompt, args.n, settings, category,
+                             n_categories, pin=not args.move_input, device=args.device,
+                             progress=bar)
+    except ValueError as exc:
+        raise AppError(f"{args.coarse}: {exc}") from None
+    center, scale = np.asarray(report.center), report.scale
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    user_coarse = to_frame(prompt.psc, center, scale).lod()
+    save(out / "coarse.obj", user_coarse)
+    frame = normalize_unit_cube(user_coarse.vertices)[1:]
+    summary, pictures = [], [] if args.no_render else [_render(user_coarse, frame)]
+    for i, s in enumerate(samples):
+        stem = out / f"refined_{i:03d}"
+        psc = to_frame(s.psc, center, scale)
+        psc.meta["refine"] = {"coarse": str(args.coarse), "checkpoint": str(args.checkpoint),
+                              "prompt_vertices": m, "pinned": not args.move_input,
+                              "seed": args.seed, "stop": s.stop}
+        psc.save(f"{stem}.psc.jsonl")
+        refined = psc.lod()
+        save(f"{stem}.obj", refined)
+        write_viewer(psc, f"{stem}.html", title=f"refined {i} of {Path(args.coarse).name}",
+                     initial_vertices=m)
+        placed = coarse.vertices / scale + center  # where the user put them
+        moved = np.abs(refined.vertices[prompt.psc_ids] - placed)
+        summary.append({"sample": i, "stop": s.stop, "tokens": len(s.ids),
+                        "vertices": refined.n_vertices, "triangles": refined.n_triangles,
+                        "viewer": f"{stem.name}.html",
+                        "input_vertex_max_shift": float(moved.max() if moved.size else 0.0)})
+        if not args.no_render:
+            pictures.append(_render(refined, frame))
+    if not args.no_render:
+        from .render import contact_sheet, save_png
+
+        save_png(out / "before_after.png", contact_sheet(
+            pictures, columns=min(5, len(pictures)),
+            labels=[f"input: {m} v"] + [f"{d['sample']}: {d['vertices']} v" for d in summary]))
+    with atomic_write(out / "refine.json", "w") as f:
+        json.dump({"coarse": str(args.coarse), "prompt_vertices": m,
+                   "prompt_tokens": len(prompt.ids), "samples": summary}, f, indent=1)
+    shift = max(d["input_vertex_max_shift"] for d in summary)
+    print(f"{args.coarse}: {m} vertices -> {len(samples)} refinements "
+          f"({min(d['vertices'] for d in summary)}-{max(d['vertices'] for d in summary)} "
+          f"vertices) -> {out}; input vertices moved by at most {shift:.2e}")
+
+
+def _render(sc, frame):
+    from .render import render
+
+    return render(sc, size=192, frame=frame)  # one frame: before and after line up
+
+
+def _category(name, info):
+    n_categories = int(info.get("n_categories", 0))
+    if name is None:
+        return (0 if n_categories else None), n_categories
+    names = list(info.get("categories", []))
+    if not n_categories or name not in names:
+        raise AppError(f"--category {name!r}: the model knows "
+                       f"{names if n_categories else 'no categories (unconditional)'}")
+    return names.index(name), n_categories
+
+
+# -------------------------------------------------------------------- view
+def cmd_view(args):
+    from .psc import PSC
+    from .viewer import write_viewer
+
+    psc = PSC.load(args.psc)
+    if args.vertices is not None and not 1 <= args.vertices <= psc.n_vertices:
+        raise AppError(f"--vertices must lie in [1, {psc.n_vertices}], got {args.vertices}")
+    output = args.output or str(args.psc).removesuffix(".jsonl").removesuffix(".psc") + ".html"
+    write_viewer(psc, output, title=args.title, initial_vertices=args.vertices)
+    print(f"{args.psc}: viewer for {psc.n_vertices} levels of detail -> {output}")
+
+
+# ------------------------------------------------------------------ parser
+def add_parsers(sub) -> None:
+    p = sub.add_parser("refine", help="add detail to a coarse mesh with a trained model")
+    p.add_argument("coarse", metavar="COARSE")
+    p.add_argument("checkpoint", metavar="CKPT")
+    p.add_argument("-n", type=int, default=8)
+    p.add_argument("-o", "--output", required=True, metavar="DIR")
+    p.add_argument("--ratio", type=float,
+                   help="stop at this multiple of the input's vertex count (default: EOS)")
+    p.add_argument("--max-vertices", type=int, help="stop at this vertex count")
+    p.add_argument("--move-input", action="store_true",
+                   help="let the model move the input's vertices (default: they stay put)")
+    p.add_argument("--category", help="category name (conditional models)")
+    p.add_argument("--temperature", type=float, default=1.0)
+    p.add_argument("--top-k", type=int)
+    p.add_argument("--top-p", type=float)
+    p.add_argument("--max-tokens", type=int, help="token budget per shape, prompt included")
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-render", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_refine)
+
+    p = sub.add_parser("view", help="PSC -> one self-contained HTML level-of-detail viewer")
+    p.add_argument("psc", metavar="PSC")
+    p.add_argument("-o", "--output", help="the HTML file (default: beside the PSC)")
+    p.add_argument("--title")
+    p.add_argument("--vertices", type=int, help="the level shown first (default: all)")
+    p.set_defaults(func=cmd_view)

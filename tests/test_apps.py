@@ -1,0 +1,91 @@
+"""The application commands end to end: refine, view (skeleton and edit: test_edit.py)."""
+
+import json
+
+import numpy as np
+
+from armesh.data.procedural import generate
+from armesh.gslim import simplify_to
+from armesh.io import load, read_arrays, save
+from armesh.psc import PSC
+
+from test_cli import run_cli
+
+
+def coarse_chair(path, n_vertices=10):
+    """A coarse chair in the user's own frame (not the unit cube)."""
+    sc = simplify_to(generate("chair", 5), n_vertices)
+    sc.vertices[:] = sc.vertices * 40.0 + [100.0, -3.0, 7.0]
+    save(path, sc)
+    return sc
+
+
+def test_refine_keeps_the_input_vertices(tmp_path, tiny_checkpoint):
+    coarse = tmp_path / "coarse.obj"
+    coarse_chair(coarse)
+    placed = read_arrays(coarse)[0]
+    extent = np.ptp(placed, axis=0).max()
+    out = tmp_path / "refined"
+    code, stdout, err = run_cli("refine", coarse, tiny_checkpoint, "-n", "3", "--ratio", "2",
+                                "--category", "chair", "-o", out, "-q")
+    assert code == 0, err
+    report = json.loads((out / "refine.json").read_text())
+    assert report["prompt_vertices"] == 10
+    for d in report["samples"]:
+        psc = PSC.load(out / f"refined_{d['sample']:03d}.psc.jsonl")
+        assert 10 < psc.n_vertices <= 20 and d["vertices"] == psc.n_vertices
+        assert d["input_vertex_max_shift"] < 1e-3 * extent  # fp16 offsets only
+        refined = load(out / f"refined_{d['sample']:03d}.obj", normalize=False)[0]
+        # each input vertex is still there, where the user put it
+        gaps = np.linalg.norm(placed[:, None] - refined.vertices[None], axis=2).min(axis=1)
+        assert gaps.max() < 1e-3 * extent
+        # the prompt level is the input mesh itself
+        start = psc.lod(n_vertices=10)
+        assert start.n_triangles == load(coarse)[0].n_triangles
+        assert (out / d["viewer"]).exists()
+    assert (out / "before_after.png").stat().st_size > 1000
+    assert (out / "coarse.obj").exists()
+
+
+def test_refine_move_input_and_bad_input(tmp_path, tiny_checkpoint):
+    coarse = tmp_path / "coarse.obj"
+    coarse_chair(coarse, 8)
+    code, _, err = run_cli("refine", coarse, tiny_checkpoint, "-n", "2", "--max-vertices",
+                           "14", "--move-input", "--no-render", "-o", tmp_path / "a", "-q")
+    assert code == 0, err
+    for ratio in ("0.5", "1"):
+        code, _, err = run_cli("refine", coarse, tiny_checkpoint, "--ratio", ratio,
+                               "-o", tmp_path / "b")
+        assert code == 2 and "--ratio" in err and "Traceback" not in err
+    big = tmp_path / "big.obj"
+    save(big, generate("chair", 1))  # more tokens than the tiny model's context holds
+    code, _, err = run_cli("refine", big, tiny_checkpoint, "--max-tokens", "64",
+                           "-o", tmp_path / "c")
+    assert code == 2 and "big.obj" in err and "coarser" in err and "Traceback" not in err
+    code, _, err = run_cli("refine", tmp_path / "none.obj", tiny_checkpoint, "-o", tmp_path)
+    assert code == 2 and "none.obj" in err and "Traceback" not in err
+    code, _, err = run_cli("refine", coarse, tiny_checkpoint, "--category", "sofa",
+                           "-o", tmp_path / "d")
+    assert code == 2 and "chair" in err
+
+
+def test_view_command(tmp_path):
+    psc_file = tmp_path / "chair.psc.jsonl"
+    code, _, err = run_cli("encode", tmp_path / "none.obj", "-o", psc_file)
+    assert code == 2
+    from armesh.examples import chair
+    from armesh.gslim import encode
+
+    encode(chair()).save(psc_file)
+    code, stdout, err = run_cli("view", psc_file, "--vertices", "5")
+    assert code == 0, err
+    page = (tmp_path / "chair.html").read_text()
+    assert "http://" not in page and "https://" not in page  # nothing fetched
+    assert '"initialVertices":5' in page
+    code, _, err = run_cli("view", psc_file, "--vertices", "0", "-o", tmp_path / "x.html")
+    assert code == 2 and "--vertices" in err and not (tmp_path / "x.html").exists()
+    broken = tmp_path / "broken.psc.jsonl"
+    broken.write_text(psc_file.read_text().replace('"vsid":1,', '"vsid":999,', 1))
+    code, _, err = run_cli("view", broken, "-o", tmp_path / "chair.html")
+    assert code == 2 and "Traceback" not in err
+    assert (tmp_path / "chair.html").read_text() == page  # the earlier page is kept
