@@ -172,25 +172,25 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
         raise ValueError(f"the prompt has {len(prompt)} tokens: no room left in the "
                          f"{budget}-token budget")
     generator = torch.Generator(device=device).manual_seed(settings.seed)
+    masks = _MaskTable(tokenizer, device)  # shared by the batches: patterns recur
     out = []
     for start in range(0, n, settings.batch_size):
         rows = [_Row(n_categories, category, tokenizer, settings.min_vertices, prompt,
                      pin_prompt)
                 for _ in range(min(settings.batch_size, n - start))]
         out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
-                             start, timing if timing is not None else {})
+                             start, timing if timing is not None else {}, masks)
         if progress is not None:
             progress.update(len(rows))
     return out
 
 
 def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset,
-                  timing):
+                  timing, masks):
     budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
     cache = model.new_cache(len(rows), budget, device=device)
     prefix = torch.tensor([row.ids for row in rows], device=device)
     starts = _first_tokens(tokenizer)
-    masks = _MaskTable(tokenizer, device)
     clock = time.perf_counter()
     logits = model(prefix, kv_cache=cache)[:, -1]
     while any(row.stop is None for row in rows):
