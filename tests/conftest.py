@@ -81,3 +81,54 @@ def tiny_checkpoint(tmp_path_factory):
         cwd=run, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return next(run.glob("outputs/demo/*/checkpoints/last.ckpt"))
+
+
+# ------------------------------------------------------------ test_skeleton, test_edit
+SUZANNE = SHARED_MESHES / "suzanne.obj"  # quads, vn lines, comments
+
+
+def tube_text(n_around=12, n_along=12, radius=0.3, length=2.0):
+    """An open tube of quads with vt/vn/groups/colours, CRLF on some lines, an exact
+    duplicate vertex, an unreferenced vertex, a wire (l) and a point (p)."""
+    lines = ["# tube for armesh.edit tests", "mtllib tube.mtl", "o tube", "g side"]
+    for j in range(n_along):
+        for i in range(n_around):
+            a = 2 * np.pi * i / n_around
+            x, y, z = radius * np.cos(a), length * j / (n_along - 1), radius * np.sin(a)
+            colour = " 0.5 0.25 1" if (i + j) % 5 == 0 else ""
+            lines.append(f"v {x:.6f} {y:.6f} {z:.6f}{colour}")
+            lines.append(f"vt {i / n_around:.4f} {j / (n_along - 1):.4f}")
+            lines.append(f"vn {np.cos(a):.4f} 0 {np.sin(a):.4f}")
+    lines += ["usemtl skin", "s 1"]
+    for j in range(n_along - 1):
+        for i in range(n_around):
+            q = [j * n_around + i, j * n_around + (i + 1) % n_around,
+                 (j + 1) * n_around + (i + 1) % n_around, (j + 1) * n_around + i]
+            lines.append("f " + " ".join(f"{k + 1}/{k + 1}/{k + 1}" for k in q))
+    n = n_along * n_around
+    lines += ["# extras", lines[4], f"f {n + 1} {2} {n_around + 2}",  # duplicate of v 1
+              "v 5 5 5",  # unreferenced
+              "v 0 -0.5 0", "v 0 -1 0", "l -2 -1",  # a wire hanging below
+              "v 0.5 -0.5 0", "p -1", "g end"]
+    return "".join(line + ("\r\n" if k % 7 == 3 else "\n") for k, line in enumerate(lines))
+
+
+@pytest.fixture
+def tube(tmp_path):
+    path = tmp_path / "tube.obj"
+    path.write_bytes(tube_text().encode())
+    return path
+
+
+@pytest.fixture(scope="session")
+def suzanne_skeleton():
+    from armesh.skeleton import make_skeleton
+
+    return make_skeleton(SUZANNE, 40)
+
+
+def write_moved(path, skeleton, moved):
+    """A skeleton OBJ with the skeleton's connectivity and `moved` vertices."""
+    from armesh.io import save
+
+    save(path, SimplicialComplex(moved, skeleton.complex.edges, skeleton.complex.triangles))

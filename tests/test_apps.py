@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 
+from armesh.complex import SimplicialComplex
 from armesh.data.procedural import generate
 from armesh.gslim import simplify_to
 from armesh.io import load, read_arrays, save
@@ -89,3 +90,33 @@ def test_view_command(tmp_path):
     code, _, err = run_cli("view", broken, "-o", tmp_path / "chair.html")
     assert code == 2 and "Traceback" not in err
     assert (tmp_path / "chair.html").read_text() == page  # the earlier page is kept
+
+
+def test_skeleton_and_edit_commands(tmp_path):
+    from conftest import SHARED_MESHES
+
+    fine = SHARED_MESHES / "spot.obj"
+    skeleton = tmp_path / "skeleton.obj"
+    code, stdout, err = run_cli("skeleton", fine, "--vertices", "30", "-o", skeleton, "-q")
+    assert code == 0, err
+    assert (tmp_path / "skeleton.armesh.json").exists() and "30 vertices" in stdout
+    rest, edges, triangles = read_arrays(skeleton)
+    assert len(rest) == 30
+    moved = tmp_path / "moved.obj"
+    save(moved, SimplicialComplex.from_simplices(rest + [0.5, -1.0, 2.0], edges, triangles))
+    out = tmp_path / "out.obj"
+    code, stdout, err = run_cli("edit", fine, "--skeleton", skeleton, "--moved", moved,
+                                "-o", out)
+    assert code == 0, err
+    before, after = fine.read_bytes().splitlines(), out.read_bytes().splitlines()
+    assert len(before) == len(after)
+    assert all(a == b for a, b in zip(before, after) if not a.startswith(b"v "))
+    shift = read_arrays(out)[0] - read_arrays(fine)[0]
+    assert np.abs(shift - [0.5, -1.0, 2.0]).max() < 1e-6  # a translation moves it rigidly
+    save(moved, SimplicialComplex.from_simplices(rest[:20], None, None))
+    code, _, err = run_cli("edit", fine, "--skeleton", skeleton, "--moved", moved,
+                           "-o", tmp_path / "bad.obj")
+    assert code == 2 and "moved.obj" in err and "Traceback" not in err
+    assert not (tmp_path / "bad.obj").exists()
+    code, _, err = run_cli("skeleton", fine, "--vertices", "0", "-o", skeleton)
+    assert code == 2 and "Traceback" not in err

@@ -7,7 +7,7 @@ import pytest
 
 from armesh.complex import SimplicialComplex
 from armesh.gslim import (GSlim, GSlimSettings, candidate_pairs, edge_penalty_weights,
-                          encode, simplify_to, vertex_quadrics)
+                          encode, encode_with_ids, simplify_to, vertex_quadrics)
 from armesh.io import load
 
 from conftest import ALL_MESHES, ROOT, mesh_id
@@ -82,6 +82,16 @@ def test_round_trip_and_intermediate_lods(path):
         relabeled = state.relabeled(psc_id[ids])
         assert lod.simplex_sets() == relabeled.simplex_sets()
         assert np.abs(lod.vertices - relabeled.vertices).max() <= 1e-9
+
+
+
+def test_encode_with_ids_is_encode_and_psc_vertex_ids(mixed_complex):
+    psc, ids = encode_with_ids(mixed_complex)
+    run = GSlim(mixed_complex, GSlimSettings())
+    run.run(1)
+    other = encode(mixed_complex)
+    assert psc.root == other.root and psc.splits == other.splits
+    assert np.array_equal(ids, run.psc_vertex_ids())
 
 
 def test_simplify_to_matches_lod(mixed_complex):

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from armesh.complex import SimplicialComplex
-from armesh.io import MeshError, load, save
+from armesh.io import MeshError, check_arrays, clean, clean_with_map, load, save
 
 from conftest import ALL_MESHES, mesh_id
 
@@ -54,6 +54,38 @@ def test_merge_exact_and_tolerance(tmp_path):
     sc, report = load(p, normalize=False, merge_tolerance=1e-3)
     assert report.merged_vertices == 2 and sc.n_vertices == 4
     assert report.degenerate_triangles == 1
+
+
+
+@pytest.mark.parametrize("tolerance", [0.0, 1e-3])
+def test_clean_with_map(tolerance):
+    """The vertex map of clean: merged duplicates share an index, dropped ones get -1."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 0, 0], [3, 3, 3], [1, 1e-4, 0],
+                  [4, 4, 4], [0, 0, 1]], dtype=float)
+    e = np.array([[6, 6], [0, 7], [7, 7]])
+    t = np.array([[0, 1, 2], [3, 2, 0], [1, 3, 2], [5, 1, 2]])
+    sc, raw_to_clean = clean_with_map(v, e, t, merge_tolerance=tolerance)
+    assert clean(v, e, t, merge_tolerance=tolerance).simplex_sets() == sc.simplex_sets()
+    assert raw_to_clean[3] == raw_to_clean[1] and raw_to_clean[4] == -1  # unreferenced
+    assert (raw_to_clean[5] == raw_to_clean[1]) == (tolerance > 0)
+    kept = raw_to_clean >= 0
+    assert np.abs(sc.vertices[raw_to_clean[kept]] - v[kept]).max() <= tolerance
+    assert sorted(set(raw_to_clean[kept].tolist())) == list(range(sc.n_vertices))
+    cloud, cloud_map = clean_with_map(v[:4], np.zeros((0, 2), int), np.zeros((0, 3), int))
+    assert cloud.n_vertices == 3 and cloud_map.tolist() == [0, 1, 2, 1]
+
+
+def test_check_arrays():
+    v, e, t = check_arrays([[0, 0, 0], [1, 0, 0], [0, 1, 0]], None, [[0, 1, 2]], "<arrays>")
+    assert v.dtype == np.float64 and e.shape == (0, 2) and t.dtype == np.int64
+    with pytest.raises(MeshError, match="<arrays>: no vertices"):
+        check_arrays(np.zeros((0, 3)), None, None, "<arrays>")
+    with pytest.raises(MeshError, match="x: 1 vertices have NaN or infinite .* vertex 2"):
+        check_arrays([[0, 0, 0], [np.inf, 0, 0]], None, None, "x")
+    with pytest.raises(MeshError, match="x: edge index out of range"):
+        check_arrays([[0, 0, 0], [1, 0, 0]], [[0, 2]], None, "x")
+    with pytest.raises(MeshError, match="x: face index out of range"):
+        check_arrays([[0, 0, 0], [1, 0, 0]], None, [[0, 1, -1]], "x")
 
 
 def test_duplicate_and_degenerate_triangles(tmp_path):

@@ -19,6 +19,7 @@ def cmd_refine(args):
     import numpy as np
     from tqdm import tqdm
 
+    from .gslim import GSlimSettings
     from .io import atomic_write, load, normalize_unit_cube, save
     from .refine import make_prompt, refine, to_frame
     from .sample import SampleSettings, load_checkpoint
@@ -27,7 +28,8 @@ def cmd_refine(args):
     coarse, report = load(args.coarse)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
     category, n_categories = _category(args.category, info)
-    prompt = make_prompt(coarse, tokenizer, info.get("penalties") or (1.0, 1.0, 1.0), category)
+    penalties = info.get("penalties") or GSlimSettings().penalties  # as in training
+    prompt = make_prompt(coarse, tokenizer, penalties, category)
     m = prompt.n_vertices
     budget = min(args.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
     if len(prompt.ids) + 3 >= budget:
@@ -105,6 +107,30 @@ def _category(name, info):
     return names.index(name), n_categories
 
 
+# ------------------------------------------------------------ skeleton, edit
+def cmd_skeleton(args):
+    from .cli import _settings
+    from .skeleton import make_skeleton, save_skeleton, sidecar_path
+
+    if not str(args.output).lower().endswith(".obj"):
+        raise AppError(f"{args.output}: the skeleton is written as OBJ (give a .obj name)")
+    skeleton = make_skeleton(args.fine, args.vertices, _settings(args),
+                             merge_tolerance=args.merge_tolerance, progress=not args.quiet)
+    save_skeleton(skeleton, args.output)
+    sc = skeleton.complex
+    print(f"{args.fine}: {skeleton.n_fine_vertices} vertices -> skeleton with "
+          f"{sc.n_vertices} vertices, {sc.n_edges} edges, {sc.n_triangles} triangles -> "
+          f"{args.output} (ancestor map: {sidecar_path(args.output)})")
+
+
+def cmd_edit(args):
+    from .edit import edit_file
+
+    new = edit_file(args.fine, args.skeleton, args.moved, args.output,
+                    smoothing=args.smoothing, iterations=args.iterations)
+    print(f"{args.fine}: {len(new)} vertices deformed to follow {args.moved} -> {args.output}")
+
+
 # -------------------------------------------------------------------- view
 def cmd_view(args):
     from .psc import PSC
@@ -141,6 +167,31 @@ def add_parsers(sub) -> None:
     p.add_argument("--no-render", action="store_true")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_refine)
+
+    from .cli import _add_gslim_options
+    from .deform import ITERATIONS, SMOOTHING
+
+    p = sub.add_parser("skeleton", help="a coarse handle mesh of a fine mesh (its PSC state "
+                       "with K vertices) and every fine vertex's ancestor")
+    p.add_argument("fine", metavar="FINE")
+    p.add_argument("--vertices", type=int, required=True, metavar="K")
+    p.add_argument("-o", "--output", required=True, metavar="SKELETON.obj")
+    p.add_argument("--merge-tolerance", type=float, default=0.0,
+                   help="merge vertices closer than this (default 0: exact duplicates only)")
+    _add_gslim_options(p)
+    p.set_defaults(func=cmd_skeleton)
+
+    p = sub.add_parser("edit", help="deform a fine mesh to follow a moved skeleton")
+    p.add_argument("fine", metavar="FINE")
+    p.add_argument("--skeleton", required=True, metavar="SKELETON.obj")
+    p.add_argument("--moved", required=True, metavar="MOVED_SKELETON.obj",
+                   help="the skeleton with its vertices moved (same vertex order)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT")
+    p.add_argument("--smoothing", type=float, default=SMOOTHING,
+                   help="pull length in skeleton edge lengths: larger is smoother and "
+                   f"stiffer (default {SMOOTHING})")
+    p.add_argument("--iterations", type=int, default=ITERATIONS, help="ARAP rounds")
+    p.set_defaults(func=cmd_edit)
 
     p = sub.add_parser("view", help="PSC -> one self-contained HTML level-of-detail viewer")
     p.add_argument("psc", metavar="PSC")

@@ -41,7 +41,7 @@ import numpy as np
 from .complex import SimplicialComplex, triangle_edges
 from .psc import PSC, Replay, Split, V0, V1, E0, E1, E2, E3, F0, F1, F2
 
-__all__ = ["GSlimSettings", "Collapse", "GSlim", "encode", "simplify_to",
+__all__ = ["GSlimSettings", "Collapse", "GSlim", "encode", "encode_with_ids", "simplify_to",
            "vertex_quadrics", "edge_penalty_weights", "candidate_pairs"]
 
 INF = float("inf")
@@ -523,6 +523,13 @@ def encode(sc: SimplicialComplex, settings: GSlimSettings = GSlimSettings(),
            progress: bool = False) -> PSC:
     """Simplify to one vertex and return the PSC that rebuilds `sc`."""
     return _run(sc, settings, 1, progress).to_psc()
+
+
+def encode_with_ids(sc: SimplicialComplex, settings: GSlimSettings = GSlimSettings(),
+                    progress: bool = False) -> tuple[PSC, np.ndarray]:
+    """`encode`, and the PSC id of every vertex of `sc` (GSlim.psc_vertex_ids)."""
+    run = _run(sc, settings, 1, progress)
+    return run.to_psc(), run.psc_vertex_ids()
 
 
 def simplify_to(sc: SimplicialComplex, n_vertices: int,

@@ -27,8 +27,8 @@ import numpy as np
 
 from .complex import SimplicialComplex, canonical_rows
 
-__all__ = ["MeshError", "LoadReport", "load", "read_arrays", "clean", "normalize_unit_cube",
-           "save", "atomic_write", "MESH_SUFFIXES"]
+__all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "clean",
+           "clean_with_map", "normalize_unit_cube", "save", "atomic_write", "MESH_SUFFIXES"]
 
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
 
@@ -228,6 +228,27 @@ def _as_arrays(vertices, edges, triangles):
     return v, e, t
 
 
+def check_arrays(vertices, edges, triangles, where):
+    """Raw arrays as float64 (N, 3) / int64 (E, 2), (T, 3) (None: no rows), checked as
+    `load` checks a file: at least one vertex, all coordinates finite, indices in range.
+
+    Raises MeshError naming `where` (a path, or e.g. "<arrays>")."""
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    e = np.asarray(edges if edges is not None else [], dtype=np.int64).reshape(-1, 2)
+    t = np.asarray(triangles if triangles is not None else [], dtype=np.int64).reshape(-1, 3)
+    if len(v) == 0:
+        raise MeshError(f"{where}: no vertices")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        raise MeshError(f"{where}: {int(bad.sum())} vertices have NaN or infinite "
+                        f"coordinates (first: vertex {int(np.flatnonzero(bad)[0]) + 1})")
+    n = len(v)
+    for name, rows in (("edge", e), ("face", t)):
+        if len(rows) and (rows.min() < 0 or rows.max() >= n):
+            raise MeshError(f"{where}: {name} index out of range (file has {n} vertices)")
+    return v, e, t
+
+
 # ----------------------------------------------------------------- cleanup
 def normalize_unit_cube(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Centre the bounding box at 0 and scale its longest side to 1."""
@@ -261,10 +282,18 @@ def _merge_map(vertices: np.ndarray, tolerance: float) -> np.ndarray:
 
 def clean(vertices, edges, triangles, *, merge_tolerance: float = 0.0, report=None):
     """Merge duplicates, drop degenerate/duplicate/unreferenced; returns a complex."""
+    return clean_with_map(vertices, edges, triangles, merge_tolerance=merge_tolerance,
+                          report=report)[0]
+
+
+def clean_with_map(vertices, edges, triangles, *, merge_tolerance: float = 0.0, report=None):
+    """`clean`'s complex and, for every input vertex, its index in that complex (-1 for
+    the vertices clean drops; merged duplicates share their representative's index)."""
     report = report or LoadReport(path="<arrays>")
     report.input_vertices = len(vertices)
     points = edges[edges[:, 0] == edges[:, 1]][:, 0]
     edges = edges[edges[:, 0] != edges[:, 1]]
+    rep = np.arange(len(vertices))
     if len(vertices):
         rep = _merge_map(vertices, merge_tolerance)
         report.merged_vertices = int(len(vertices) - len(np.unique(rep)))
@@ -287,22 +316,13 @@ def clean(vertices, edges, triangles, *, merge_tolerance: float = 0.0, report=No
     report.unreferenced_vertices = int(len(vertices) - used.sum() - report.merged_vertices)
     new_index = np.cumsum(used) - 1
     sc = SimplicialComplex.from_simplices(vertices[used], new_index[edges], new_index[tris])
-    return sc
+    raw_to_clean = np.where(used[rep], new_index[rep], -1).astype(np.int64)
+    return sc, raw_to_clean
 
 
 def load(path, *, normalize: bool = True, merge_tolerance: float = 0.0):
     """Load, clean and (by default) normalize a mesh file: (complex, LoadReport)."""
-    vertices, edges, triangles = read_arrays(path)
-    if len(vertices) == 0:
-        raise MeshError(f"{path}: no vertices")
-    bad = ~np.isfinite(vertices).all(axis=1)
-    if bad.any():
-        raise MeshError(f"{path}: {int(bad.sum())} vertices have NaN or infinite "
-                        f"coordinates (first: vertex {int(np.flatnonzero(bad)[0]) + 1})")
-    n = len(vertices)
-    for name, rows in (("edge", edges), ("face", triangles)):
-        if len(rows) and (rows.min() < 0 or rows.max() >= n):
-            raise MeshError(f"{path}: {name} index out of range (file has {n} vertices)")
+    vertices, edges, triangles = check_arrays(*read_arrays(path), where=path)
     report = LoadReport(path=str(path))
     sc = clean(vertices, edges, triangles, merge_tolerance=merge_tolerance, report=report)
     if normalize:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .complex import SimplicialComplex
-from .gslim import GSlim, GSlimSettings
+from .gslim import GSlimSettings, encode_with_ids
 from .psc import PSC, Split
 from .sample import Sample, SampleSettings, sample
 from .tokens import encode_psc
@@ -37,13 +37,11 @@ class Prompt:
 def make_prompt(coarse: SimplicialComplex, tokenizer, penalties=(1.0, 1.0, 1.0),
                 category: int | None = None) -> Prompt:
     """GSlim the coarse complex (unit-cube coordinates) and tokenize it as a prompt."""
-    run = GSlim(coarse, GSlimSettings(penalties=tuple(penalties)))
-    run.run(1)
-    psc = run.to_psc()
+    psc, psc_ids = encode_with_ids(coarse, GSlimSettings(penalties=tuple(penalties)))
     tokens, segments = encode_psc(psc, category=category)
     ids = tokenizer.encode(tokens, segments).tolist()
     start = 2 if category is not None else 1
-    return Prompt(ids[start:-1], psc, run.psc_vertex_ids())
+    return Prompt(ids[start:-1], psc, psc_ids)
 
 
 def refine(model, tokenizer, prompt: Prompt, n: int, settings: SampleSettings,
