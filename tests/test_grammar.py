@@ -168,3 +168,26 @@ def test_kind_mask_never_rules_out_a_valid_entry():
                     ruled_out += not valid and not mask[vocab_id]
             grammar.push(token)
     assert ruled_out > 0.95 * invalid, ruled_out / invalid  # it does the bulk of the work
+
+
+def test_kind_mask_vsid_limits_are_exact_for_vsid_entries():
+    from armesh.grammar import VSID_HI, VSID_LO, KindMask
+
+    expansions = [(t,) for t in range(CATEGORY0)] + [(0, b) for b in range(0, 256, 7)] + [
+        (1, 3), (1, 3, 256), (0, 9, 300, 301)]
+    kinds = KindMask(expansions, len(expansions), eos_id=EOS)
+    rng = np.random.default_rng(9)
+    for n_splits in (3, 30, 400):
+        _, _, grammar = random_walk(rng, n_splits)
+        grammar.rollback(grammar.n_tokens - 1)  # back before EOS: at a boundary
+        for _ in range(2):  # at VSID_HI, then after a high byte at VSID_LO
+            assert grammar.phase in (VSID_HI, VSID_LO)
+            a, b = kinds.vsid_limits(grammar)
+            fits = ((kinds.vsid_min < a) & (kinds.first_byte < b)
+                    & kinds.mask(kinds.expected(grammar)))
+            handle = grammar.snapshot()
+            for vocab_id, run in enumerate(expansions):
+                if run[0] < 256:  # a vsid byte first: kinds and limits decide exactly
+                    assert fits[vocab_id] == grammar.push_run(run), (n_splits, run)
+                    grammar.rollback(handle)
+            grammar.push(grammar.allowed()[-2])  # the largest high byte

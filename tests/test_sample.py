@@ -130,3 +130,44 @@ def test_bad_prompt(tokenizer, untrained):
     with pytest.raises(ValueError, match="no room"):
         sample(untrained, tokenizer, 1, settings, category=0, n_categories=4,
                prompt=[0] * 200)
+
+
+def test_first_token_follows_the_masked_distribution(tokenizer, untrained):
+    """Rejection sampling over the kind mask is exact: compare with softmax over the
+    valid entries (the trie's exact mask), by a chi-square test on the likeliest ones.
+    The untrained logits are nearly flat, so a low temperature gives them a shape."""
+    from scipy.stats import chisquare
+
+    from armesh.grammar import Grammar, VocabularyTrie
+    from armesh.tokens import BOS, CATEGORY0
+
+    grammar = Grammar(4)
+    grammar.push(BOS)
+    grammar.push(CATEGORY0 + 1)
+    valid = np.zeros(tokenizer.vocab_size, dtype=bool)
+    valid[:tokenizer.n_bpe] = VocabularyTrie(tokenizer.expansions).mask(grammar)
+    prefix = torch.tensor([[tokenizer.bos_id, tokenizer.category_id(1)]])
+    with torch.no_grad():
+        logits = untrained(prefix)[0, -1].double().numpy() / 0.05
+    p = np.where(valid, np.exp(logits - logits[valid].max()), 0.0)
+    p /= p.sum()
+    settings = SampleSettings(temperature=0.05, max_vertices=1, max_tokens=12, batch_size=1000,
+                              seed=11)
+    n = 4000
+    firsts = np.array([s.ids[2] for s in sample(untrained, tokenizer, n, settings, category=1,
+                                                n_categories=4)])
+    assert valid[firsts].all()
+    top = np.argsort(p)[::-1][:12]
+    observed = [np.sum(firsts == t) for t in top] + [np.sum(~np.isin(firsts, top))]
+    expected = [n * p[t] for t in top] + [n * (1 - p[top].sum())]
+    assert chisquare(observed, expected).pvalue > 1e-3
+
+
+def test_bounded_pattern_cache_gives_the_same_samples(tokenizer, untrained, monkeypatch):
+    import armesh.sample as sampler
+
+    settings = SampleSettings(max_tokens=120, batch_size=8, seed=3)
+    a = sample(untrained, tokenizer, 8, settings, category=0, n_categories=4)
+    monkeypatch.setattr(sampler, "MAX_PATTERNS", 12)
+    b = sample(untrained, tokenizer, 8, settings, category=0, n_categories=4)
+    assert [s.ids for s in a] == [s.ids for s in b]

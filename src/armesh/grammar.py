@@ -345,20 +345,24 @@ class VocabularyTrie:
 
 
 # token kinds of vocabulary entries (one code per base token of the expansion)
-(K_END, K_BYTE, K_FP16, K_FP16_LOW_ONLY, K_V0, K_V1, K_F, K_E012, K_E3, K_MID,
- K_NEVER) = range(11)
-# what a state expects at a position: a code above, or one of these
-X_ANY, X_FP16_HIGH, X_FP16_LOW, X_V, X_E, X_E_NO3 = range(11, 17)
-_N_EXPECT = 17
-_COMPAT = np.zeros((_N_EXPECT, 11), dtype=bool)  # [expected, entry kind] -> fits
+(K_END, K_BYTE, K_FP16, K_FP16_LOW_ONLY, K_V0, K_V1, K_F, K_E0, K_E1, K_E2, K_E3, K_MID,
+ K_NEVER) = range(13)
+# what a state expects at a position: a code above, or one of these; X_E_SET + bits
+# allows the edge labels E_i whose bit i is set
+X_ANY, X_FP16_HIGH, X_FP16_LOW, X_V, X_E_SET = range(13, 18)
+X_E, X_E_NO3 = X_E_SET + 0b1111, X_E_SET + 0b0111
+_N_EXPECT = X_E_SET + 16
+_COMPAT = np.zeros((_N_EXPECT, K_NEVER + 1), dtype=bool)  # [expected, entry kind] -> fits
 _COMPAT[:, K_END] = True  # the entry has ended before this position
 _COMPAT[X_ANY, K_BYTE:K_NEVER] = True
 _COMPAT[K_BYTE, K_BYTE] = _COMPAT[K_MID, K_MID] = _COMPAT[K_F, K_F] = True
 _COMPAT[X_FP16_HIGH, K_FP16] = True
 _COMPAT[X_FP16_LOW, [K_FP16, K_FP16_LOW_ONLY]] = True
 _COMPAT[X_V, [K_V0, K_V1]] = True
-_COMPAT[X_E, [K_E012, K_E3]] = True
-_COMPAT[X_E_NO3, K_E012] = True
+for _bits in range(16):
+    for _i in range(4):
+        _COMPAT[X_E_SET + _bits, K_E0 + _i] = bool(_bits >> _i & 1)
+EXACT_EDGES = 3  # edge slots whose rule-exact options a pattern spells out
 _OFFSET_EXPECT = [X_FP16_HIGH] * 3 + [X_FP16_LOW] * 3
 
 
@@ -374,10 +378,14 @@ def _kind(token: int) -> int:
     if FLABEL0 <= token < ELABEL0:
         return K_F
     if ELABEL0 <= token < MID0:
-        return K_E3 if token == ELABEL0 + E3 - E0 else K_E012
+        return K_E0 + token - ELABEL0
     if token in (MID0, MID0 + 1):
         return K_MID
     return K_NEVER
+
+
+def _edge_options(forbidden) -> int:
+    return X_E_SET + sum(1 << (lab - E0) for lab in range(E0, E3 + 1) if lab not in forbidden)
 
 
 class KindMask:
@@ -386,9 +394,11 @@ class KindMask:
     A state's pattern is what it expects position by position (`expected`): the rest of
     the current split, the next split's vsid, offset and vertex label, then anything.
     Matching an entry's kinds against it rules out wrong phases, wrong label counts,
-    inf/NaN high bytes, E3 after V0 and EOS where it may not come; it does not check
-    vsid ranges or the triangle-edge rules (`Grammar.push_run` does). Masks are cached per
-    pattern: a few hundred patterns cover a whole sampling run."""
+    inf/NaN high bytes, E3 after V0, EOS where it may not come, and, once the triangle
+    labels are known, the triangle-edge rules; it does not check those rules inside an
+    entry that holds triangle labels too (`Grammar.push_run` does); `vsid_limits` gives the vsid range
+    as two thresholds on `vsid_min` / `first_byte`. Masks are cached per pattern: a few
+    hundred patterns cover a whole sampling run."""
 
     def __init__(self, expansions, vocab_size: int, eos_id: int):
         width = max(len(run) for run in expansions)
@@ -400,6 +410,17 @@ class KindMask:
                 codes = [K_NEVER] * len(codes)  # rule 1 broken inside the entry itself
             kinds[i, :len(codes)] = codes
         self.kinds, self.width, self.eos_id = kinds, width, eos_id
+        # fits[j][code]: which entries fit expectation `code` at position j; a pattern's
+        # mask is the AND of one such column per position
+        self._fits = [[_COMPAT[code][kinds[:, j]] for code in range(_N_EXPECT)]
+                      for j in range(width)]
+        # the vsid an entry starting with vsid bytes implies at least (high byte first),
+        # and its first byte alone (a low byte when the high one came before)
+        first = np.array([run[0] - BYTE0 if BYTE0 <= run[0] < FP16_0 else 0
+                          for run in expansions] + [0] * (vocab_size - len(expansions)))
+        second = np.array([run[1] - BYTE0 if len(run) > 1 and BYTE0 <= run[1] < FP16_0 else 0
+                           for run in expansions] + [0] * (vocab_size - len(expansions)))
+        self.vsid_min, self.first_byte = (first << 8) | second, first
         self._cache: dict = {}
 
     def expected(self, grammar: Grammar, eos_ok: bool = True) -> tuple:
@@ -414,10 +435,18 @@ class KindMask:
             out = boundary[1:]
         else:
             n_tri, n_edge = len(grammar.star[1]), len(grammar.star[0])
-            e = X_E_NO3 if phase in (TRI, EDGE) and grammar.vlabel == V0 else X_E
+            e = X_E_NO3 if phase == TRI and grammar.vlabel == V0 else X_E
             labels = [X_V] if phase in (OFFSET, VLABEL) else []
             labels += [K_F] * (n_tri - len(grammar._tri_labels))
-            labels += [e] * (n_edge - len(grammar._edge_labels)) + [K_MID]
+            first = len(grammar._edge_labels)
+            if phase == EDGE:  # the triangle labels are known: the next edges' options
+                exact = min(n_edge, first + EXACT_EDGES)  # (more only multiply patterns)
+                labels += [_edge_options(grammar._forbidden_edge_labels(j))
+                           for j in range(first, exact)]
+                labels += [e] * (n_edge - exact)
+            else:
+                labels += [e] * (n_edge - first)
+            labels.append(K_MID)
             if phase == OFFSET:
                 out = _OFFSET_EXPECT[k:] + labels + boundary
             elif phase == MID:
@@ -432,7 +461,23 @@ class KindMask:
         cached = self._cache.get(pattern)
         if cached is None:
             expect, eos_ok = pattern
-            cached = _COMPAT[np.asarray(expect)[None, :], self.kinds].all(axis=1)
+            cached = self._fits[0][expect[0]].copy()
+            for j in range(1, self.width):
+                if expect[j] != X_ANY:
+                    cached &= self._fits[j][expect[j]]
             cached[self.eos_id] = eos_ok
             self._cache[pattern] = cached
         return cached
+
+    def vsid_limits(self, grammar: Grammar) -> tuple[int, int]:
+        """Bounds (a, b): an entry fits only if vsid_min < a and first_byte < b.
+
+        The vsid range is the one check that depends on the vertex count, so it is kept
+        out of the cached patterns and applied as two comparisons per step."""
+        big = 1 << 30
+        if grammar.phase == VSID_HI:
+            n = grammar.replay.n_vertices
+            return (0 if n >= grammar.max_vertices else n), big
+        if grammar.phase == VSID_LO:
+            return big, grammar.replay.n_vertices - (grammar.vsid << 8)
+        return big, big

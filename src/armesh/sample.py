@@ -36,7 +36,8 @@ from .tokens import BOS, CATEGORY0, EOS
 
 __all__ = ["SampleSettings", "Sample", "sample", "load_checkpoint"]
 
-SHORTLIST = 16  # candidates checked per step before sorting the whole vocabulary
+SHORTLIST = 16  # draws per sequence and step before the exact fallback
+MAX_PATTERNS = 4096  # kind-mask patterns kept on the device (4096 x 16k vocab: 64 MB)
 
 
 @dataclass
@@ -103,7 +104,9 @@ def load_checkpoint(path, device="cpu"):
 
 def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
     """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
-    scores = logits.float() / settings.temperature
+    scores = logits.float()
+    if settings.temperature != 1.0:
+        scores = scores / settings.temperature
     if settings.top_k:
         kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
         scores = scores.masked_fill(scores < kth, float("-inf"))
@@ -249,13 +252,27 @@ class _MaskTable:
         self.kinds = KindMask(tokenizer.expansions, tokenizer.vocab_size, tokenizer.eos_id)
         self.index: dict = {}
         self.table = torch.zeros((64, tokenizer.vocab_size), dtype=torch.bool, device=device)
+        self.vsid_min = torch.as_tensor(self.kinds.vsid_min, device=device)
+        self.first_byte = torch.as_tensor(self.kinds.first_byte, device=device)
         self.device = device
 
     def rows(self, rows) -> torch.Tensor:
         """(B, V) masks; finished rows get an all-true row (their token is ignored)."""
-        ids = [self._id(None if row.stop is not None else self.kinds.expected(
-            row.grammar, row.grammar.n_vertices >= row.min_vertices)) for row in rows]
-        return self.table[torch.tensor(ids, device=self.device)]
+        if len(self.index) + len(rows) > MAX_PATTERNS:  # bounded memory: start over
+            self.index.clear()
+        ids, limits = [], []
+        for row in rows:
+            if row.stop is not None:
+                ids.append(self._id(None))
+                limits.append((1 << 30, 1 << 30))
+                continue
+            grammar = row.grammar
+            ids.append(self._id(self.kinds.expected(grammar,
+                                                    grammar.n_vertices >= row.min_vertices)))
+            limits.append(self.kinds.vsid_limits(grammar))
+        limits = torch.tensor(limits, device=self.device)
+        return (self.table[torch.tensor(ids, device=self.device)]
+                & (self.vsid_min < limits[:, :1]) & (self.first_byte < limits[:, 1:]))
 
     def _id(self, pattern):
         found = self.index.get(pattern)
