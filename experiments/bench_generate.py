@@ -32,7 +32,8 @@ def run(name, model, tokenizer, batch, n_categories=0):
     seconds = time.perf_counter() - t0
     share = timing["grammar_s"] / (timing["grammar_s"] + timing["model_s"])
     row = (name, batch, timing["tokens"], timing["tokens"] / seconds, seconds / batch,
-           share * 100, sum(s.psc.n_vertices for s in samples) / batch)
+           share * 100, timing["grammar_s"] / timing["tokens"] * 1e6,
+           sum(s.psc.n_vertices for s in samples) / batch)
     print(row, flush=True)
     return row
 
@@ -41,13 +42,17 @@ def write(rows, path, title, vocab):
     lines = [f"# {title}", "",
              f"Command: `python experiments/bench_generate.py` on {machine()}, torch "
              f"{torch.__version__}, {torch.get_num_threads()} threads, vocabulary {vocab}.", "",
-             "| model | batch | tokens | tokens/s | s per shape | grammar share % | vertices |",
-             "|---|---|---|---|---|---|---|"]
-    lines += [f"| {n} | {b} | {t} | {r:.0f} | {s:.2f} | {g:.1f} | {v:.0f} |"
-              for n, b, t, r, s, g, v in rows]
-    lines += ["", "On a GPU a batch-64 step of 12x768 takes a few ms, so the per-sequence "
-              "sampler work (the grammar share here, per token) decides the GPU figure; "
-              "`experiments/gpu_check.py` measures it there."]
+             "| model | batch | tokens | tokens/s | s per shape | grammar share % | "
+             "sampler us per token | vertices |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {n} | {b} | {t} | {r:.0f} | {s:.2f} | {g:.1f} | {u:.0f} | {v:.0f} |"
+              for n, b, t, r, s, g, u, v in rows]
+    lines += ["", "\"grammar share\" is the sampler's own time (kind masks, filters and draws "
+              "on the device, grammar checks and bookkeeping on the host) over the whole; "
+              "\"sampler us per token\" is that time per generated token (per sequence). "
+              "CPU timings here vary by about 20% from run to run.", "",
+              "On a GPU a batch-64 step of 12x768 takes a few ms, so the per-sequence "
+              "host work decides the GPU figure; `experiments/gpu_check.py` measures it there."]
     path.write_text("\n".join(lines) + "\n")
 
 

@@ -290,7 +290,8 @@ _TEMPLATE = """<!DOCTYPE html>
 <style>
 html, body {{ margin: 0; height: 100%; overflow: hidden; background: #fff;
   font: 14px/1.3 system-ui, sans-serif; color: #223; }}
-#view {{ position: fixed; inset: 0; width: 100%; height: 100%; display: block;
+#view {{ position: fixed; left: 0; top: 0; width: 100%; height: calc(100% - 56px);
+  display: block;
   touch-action: none; cursor: grab; }}
 #view.dragging {{ cursor: grabbing; }}
 .panel {{ position: fixed; background: rgba(255,255,255,0.85); border-radius: 6px;
