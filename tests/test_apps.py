@@ -90,6 +90,11 @@ def test_view_command(tmp_path):
     code, _, err = run_cli("view", broken, "-o", tmp_path / "chair.html")
     assert code == 2 and "Traceback" not in err
     assert (tmp_path / "chair.html").read_text() == page  # the earlier page is kept
+    mesh = tmp_path / "chair_mesh.obj"
+    save(mesh, chair())
+    code, stdout, err = run_cli("view", mesh)  # a mesh is encoded first
+    assert code == 0, err
+    assert (tmp_path / "chair_mesh.html").stat().st_size > 1000
 
 
 def test_skeleton_and_edit_commands(tmp_path):

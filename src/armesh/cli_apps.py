@@ -136,10 +136,17 @@ def cmd_view(args):
     from .psc import PSC
     from .viewer import write_viewer
 
-    psc = PSC.load(args.psc)
+    name = str(args.psc)
+    if name.endswith(".psc.jsonl") or name.endswith(".psc"):
+        psc = PSC.load(args.psc)
+    else:  # a mesh: encode it first (default GSlim settings)
+        from .gslim import encode
+        from .io import load
+
+        psc = encode(load(args.psc)[0], progress=True)
     if args.vertices is not None and not 1 <= args.vertices <= psc.n_vertices:
         raise AppError(f"--vertices must lie in [1, {psc.n_vertices}], got {args.vertices}")
-    output = args.output or str(args.psc).removesuffix(".jsonl").removesuffix(".psc") + ".html"
+    output = args.output or str(Path(name).with_suffix("")).removesuffix(".psc") + ".html"
     write_viewer(psc, output, title=args.title, initial_vertices=args.vertices)
     print(f"{args.psc}: viewer for {psc.n_vertices} levels of detail -> {output}")
 
@@ -193,8 +200,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--iterations", type=int, default=ITERATIONS, help="ARAP rounds")
     p.set_defaults(func=cmd_edit)
 
-    p = sub.add_parser("view", help="PSC -> one self-contained HTML level-of-detail viewer")
-    p.add_argument("psc", metavar="PSC")
+    p = sub.add_parser("view", help="PSC (or mesh) -> one self-contained HTML "
+                       "level-of-detail viewer")
+    p.add_argument("psc", metavar="PSC_OR_MESH")
     p.add_argument("-o", "--output", help="the HTML file (default: beside the PSC)")
     p.add_argument("--title")
     p.add_argument("--vertices", type=int, help="the level shown first (default: all)")
