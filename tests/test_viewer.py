@@ -366,6 +366,22 @@ def test_slider_changes_the_picture(browser, pages, open_viewer):
     np.testing.assert_array_equal(v.pixels(), full)  # deterministic redraw
 
 
+def test_lost_webgl_context_comes_back(browser, pages, open_viewer):
+    v = open_viewer(browser, pages["chair"])
+    before = v.pixels()
+    v.page.evaluate("""() => new Promise((done, fail) => {
+        setTimeout(() => fail(new Error("the context was not restored")), 5000);
+        const canvas = document.getElementById("view");
+        const ext = canvas.getContext("webgl").getExtension("WEBGL_lose_context");
+        canvas.addEventListener("webglcontextrestored", () => setTimeout(done, 50));
+        ext.loseContext();
+        setTimeout(() => ext.restoreContext(), 50);
+    })""")
+    v.slide(6)  # works while and after the context is gone
+    v.slide(58)
+    np.testing.assert_array_equal(v.pixels(), before)
+
+
 def test_hash_sets_the_level_and_keys_step(browser, pages, open_viewer):
     v = open_viewer(browser, pages["chair"], "#v=5")
     assert v.level() == 5

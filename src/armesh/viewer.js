@@ -496,10 +496,23 @@
   slider.disabled = N < 2;
 
   var state = {k: 0, scene: null, playing: false, playLevel: 1, holdUntil: 0, last: 0};
+  // a lost WebGL context (GPU reset, too many pages) comes back as a new renderer
+  var contextLost = false;
+  canvas.addEventListener("webglcontextlost", function (event) {
+    event.preventDefault();  // without this the browser never restores it
+    contextLost = true;
+  });
+  canvas.addEventListener("webglcontextrestored", function () {
+    contextLost = false;
+    renderer = new WebGLRenderer(canvas);
+    if (state.scene) renderer.setScene(state.scene, wireframe.checked);
+    requestDraw();
+  });
   var framePending = false;
 
   function draw() {
     framePending = false;
+    if (contextLost) return;
     if (wireframe.checked && !renderer.hasLines(state.scene)) {
       renderer.setScene(state.scene, true);
     }
@@ -518,7 +531,7 @@
     if (k === state.k) return;
     state.k = k;
     state.scene = sceneAt(k);
-    renderer.setScene(state.scene, wireframe.checked);
+    if (!contextLost) renderer.setScene(state.scene, wireframe.checked);
     slider.value = String(k);
     label.textContent = k + " / " + N + " vertices, " + state.scene.triangles.length / 3 +
       " triangles, " + state.scene.nEdges + " edges";
