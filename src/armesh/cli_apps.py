@@ -1,6 +1,7 @@
 """The application commands of `armesh`: refine, skeleton, edit and view.
 
-Kept apart from `armesh.cli` (the data and model commands) so each file stays short;
+Kept apart from `armesh.cli` (geometry and token commands) and `armesh.cli_model` (model
+commands) so each file stays short;
 `armesh.cli.build_parser` adds these parsers and reports their errors the same way.
 """
 
@@ -9,9 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-
-class AppError(ValueError):
-    """A problem with the user's input, reported in one line by `armesh.cli.main`."""
+from .cli import CLIError
 
 
 # ------------------------------------------------------------------ refine
@@ -22,39 +21,40 @@ def cmd_refine(args):
     from .gslim import GSlimSettings
     from .io import atomic_write, load, normalize_unit_cube, save
     from .refine import make_prompt, refine, to_frame
-    from .sample import SampleSettings, load_checkpoint
+    from .sample import SampleSettings, load_checkpoint, resolve_category, token_budget
     from .viewer import write_viewer
 
     coarse, report = load(args.coarse)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
-    category, n_categories = _category(args.category, info)
+    category, n_categories = resolve_category(args.category, info)
     penalties = info.get("penalties") or GSlimSettings().penalties  # as in training
     prompt = make_prompt(coarse, tokenizer, penalties, category)
     m = prompt.n_vertices
-    budget = min(args.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
-    if len(prompt.ids) + 3 >= budget:
-        raise AppError(f"{args.coarse}: its {m} vertices take {len(prompt.ids)} tokens, the "
-                       f"model's budget is {budget}: give a coarser input (armesh simplify "
-                       f"--vertices N)")
     if args.ratio is not None and args.ratio <= 1:
-        raise AppError(f"--ratio must be > 1 (a multiple of the input's {m} vertices)")
+        raise CLIError(f"--ratio must be > 1 (a multiple of the input's {m} vertices)")
     target = round(args.ratio * m) if args.ratio is not None else args.max_vertices
     settings = SampleSettings(temperature=args.temperature, top_k=args.top_k, top_p=args.top_p,
                               max_tokens=args.max_tokens, max_vertices=target,
                               min_vertices=m + 1, seed=args.seed, batch_size=args.batch_size)
+    budget = token_budget(model, settings)
+    if len(prompt.ids) + 3 >= budget:
+        raise CLIError(f"{args.coarse}: its {m} vertices take {len(prompt.ids)} tokens, the "
+                       f"model's budget is {budget}: give a coarser input (armesh simplify "
+                       f"--vertices N)")
     try:
         with tqdm(total=args.n, desc="refinements", unit="shape", disable=args.quiet) as bar:
             samples = refine(model, tokenizer, prompt, args.n, settings, category,
                              n_categories, pin=not args.move_input, device=args.device,
                              progress=bar)
     except ValueError as exc:
-        raise AppError(f"{args.coarse}: {exc}") from None
+        raise CLIError(f"{args.coarse}: {exc}") from None
     center, scale = np.asarray(report.center), report.scale
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     user_coarse = to_frame(prompt.psc, center, scale).lod()
     save(out / "coarse.obj", user_coarse)
     frame = normalize_unit_cube(user_coarse.vertices)[1:]
+    placed = coarse.vertices / scale + center  # where the user put the input's vertices
     summary, pictures = [], [] if args.no_render else [_render(user_coarse, frame)]
     for i, s in enumerate(samples):
         stem = out / f"refined_{i:03d}"
@@ -67,7 +67,6 @@ def cmd_refine(args):
         save(f"{stem}.obj", refined)
         write_viewer(psc, f"{stem}.html", title=f"refined {i} of {Path(args.coarse).name}",
                      initial_vertices=m)
-        placed = coarse.vertices / scale + center  # where the user put them
         moved = np.abs(refined.vertices[prompt.psc_ids] - placed)
         summary.append({"sample": i, "stop": s.stop, "tokens": len(s.ids),
                         "vertices": refined.n_vertices, "triangles": refined.n_triangles,
@@ -96,24 +95,13 @@ def _render(sc, frame):
     return render(sc, size=192, frame=frame)  # one frame: before and after line up
 
 
-def _category(name, info):
-    n_categories = int(info.get("n_categories", 0))
-    if name is None:
-        return (0 if n_categories else None), n_categories
-    names = list(info.get("categories", []))
-    if not n_categories or name not in names:
-        raise AppError(f"--category {name!r}: the model knows "
-                       f"{names if n_categories else 'no categories (unconditional)'}")
-    return names.index(name), n_categories
-
-
 # ------------------------------------------------------------ skeleton, edit
 def cmd_skeleton(args):
     from .cli import _settings
     from .skeleton import make_skeleton, save_skeleton, sidecar_path
 
     if not str(args.output).lower().endswith(".obj"):
-        raise AppError(f"{args.output}: the skeleton is written as OBJ (give a .obj name)")
+        raise CLIError(f"{args.output}: the skeleton is written as OBJ (give a .obj name)")
     skeleton = make_skeleton(args.fine, args.vertices, _settings(args),
                              merge_tolerance=args.merge_tolerance, progress=not args.quiet)
     save_skeleton(skeleton, args.output)
@@ -145,7 +133,7 @@ def cmd_view(args):
 
         psc = encode(load(args.psc)[0], progress=True)
     if args.vertices is not None and not 1 <= args.vertices <= psc.n_vertices:
-        raise AppError(f"--vertices must lie in [1, {psc.n_vertices}], got {args.vertices}")
+        raise CLIError(f"--vertices must lie in [1, {psc.n_vertices}], got {args.vertices}")
     output = args.output or str(Path(name).with_suffix("")).removesuffix(".psc") + ".html"
     write_viewer(psc, output, title=args.title, initial_vertices=args.vertices)
     print(f"{args.psc}: viewer for {psc.n_vertices} levels of detail -> {output}")
@@ -153,6 +141,8 @@ def cmd_view(args):
 
 # ------------------------------------------------------------------ parser
 def add_parsers(sub) -> None:
+    from .cli_model import add_sampling_options
+
     p = sub.add_parser("refine", help="add detail to a coarse mesh with a trained model")
     p.add_argument("coarse", metavar="COARSE")
     p.add_argument("checkpoint", metavar="CKPT")
@@ -163,16 +153,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--max-vertices", type=int, help="stop at this vertex count")
     p.add_argument("--move-input", action="store_true",
                    help="let the model move the input's vertices (default: they stay put)")
-    p.add_argument("--category", help="category name (conditional models)")
-    p.add_argument("--temperature", type=float, default=1.0)
-    p.add_argument("--top-k", type=int)
-    p.add_argument("--top-p", type=float)
-    p.add_argument("--max-tokens", type=int, help="token budget per shape, prompt included")
-    p.add_argument("--batch-size", type=int, default=8)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--no-render", action="store_true")
-    p.add_argument("-q", "--quiet", action="store_true")
+    add_sampling_options(p, batch_size=8, max_tokens_help="token budget per shape, prompt "
+                         "included")
     p.set_defaults(func=cmd_refine)
 
     from .cli import _add_gslim_options

@@ -67,20 +67,12 @@ def cmd_generate(args):
     from tqdm import tqdm
 
     from .io import atomic_write, save
-    from .sample import SampleSettings, load_checkpoint, sample
+    from .sample import SampleSettings, load_checkpoint, resolve_category, sample
     from .viewer import write_index, write_viewer
 
     ratios = _ratios(args.ratios)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
-    category, n_categories = None, int(info.get("n_categories", 0))
-    if args.category is not None:
-        names = list(info.get("categories", []))
-        if not n_categories or args.category not in names:
-            raise CLIError(f"--category {args.category!r}: the model knows "
-                           f"{names if n_categories else 'no categories (unconditional)'}")
-        category = names.index(args.category)
-    elif n_categories:
-        category = 0
+    category, n_categories = resolve_category(args.category, info)
     settings = SampleSettings(temperature=args.temperature, top_k=args.top_k, top_p=args.top_p,
                               max_tokens=args.max_tokens, max_vertices=args.max_vertices,
                               min_vertices=args.min_vertices, seed=args.seed,
@@ -225,6 +217,20 @@ def cmd_evaluate(args):
 
 
 # ------------------------------------------------------------------ parser
+def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
+    """The options `generate` and `refine` share: category, filters, budget, run."""
+    p.add_argument("--category", help="category name (conditional models)")
+    p.add_argument("--temperature", type=float, default=1.0)
+    p.add_argument("--top-k", type=int)
+    p.add_argument("--top-p", type=float)
+    p.add_argument("--max-tokens", type=int, help=max_tokens_help)
+    p.add_argument("--batch-size", type=int, default=batch_size)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-render", action="store_true", help="no PNG pictures")
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
 def add_parsers(sub) -> None:
     p = sub.add_parser("preprocess", help="build the token cache of a training config")
     p.add_argument("--experiment", help="an experiment config (conf/experiment/NAME.yaml)")
@@ -239,23 +245,14 @@ def add_parsers(sub) -> None:
     p.add_argument("checkpoint", metavar="CKPT")
     p.add_argument("-n", type=int, default=16)
     p.add_argument("-o", "--output", required=True, metavar="DIR")
-    p.add_argument("--category", help="category name (conditional models)")
     p.add_argument("--ratios", default="0.1,0.2,0.5,1.0",
                    help="levels of detail written per sample (fractions of the splits)")
-    p.add_argument("--temperature", type=float, default=1.0)
-    p.add_argument("--top-k", type=int)
-    p.add_argument("--top-p", type=float)
-    p.add_argument("--max-tokens", type=int, help="token budget per shape")
     p.add_argument("--max-vertices", type=int, help="stop each shape at this vertex count")
     p.add_argument("--min-vertices", type=int, default=0, help="no EOS before this vertex count")
     p.add_argument("--stop-ratio", type=float,
                    help="stop at this fraction of --expected-vertices (early stop at a LOD)")
     p.add_argument("--expected-vertices", type=int, help="the full shapes' vertex count")
-    p.add_argument("--batch-size", type=int, default=16)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--no-render", action="store_true", help="no PNG pictures")
-    p.add_argument("-q", "--quiet", action="store_true")
+    add_sampling_options(p, batch_size=16, max_tokens_help="token budget per shape")
     p.set_defaults(func=cmd_generate)
 
     p = sub.add_parser("evaluate", help="COV / MMD / 1-NNA (and FID / KID) of samples")

@@ -363,6 +363,7 @@ for _bits in range(16):
     for _i in range(4):
         _COMPAT[X_E_SET + _bits, K_E0 + _i] = bool(_bits >> _i & 1)
 EXACT_EDGES = 3  # edge slots whose rule-exact options a pattern spells out
+NO_LIMIT = 1 << 30  # a vsid threshold no entry reaches
 _OFFSET_EXPECT = [X_FP16_HIGH] * 3 + [X_FP16_LOW] * 3
 
 
@@ -396,9 +397,9 @@ class KindMask:
     Matching an entry's kinds against it rules out wrong phases, wrong label counts,
     inf/NaN high bytes, E3 after V0, EOS where it may not come, and, once the triangle
     labels are known, the triangle-edge rules; it does not check those rules inside an
-    entry that holds triangle labels too (`Grammar.push_run` does); `vsid_limits` gives the vsid range
-    as two thresholds on `vsid_min` / `first_byte`. Masks are cached per pattern: a few
-    hundred patterns cover a whole sampling run."""
+    entry that holds triangle labels too (`Grammar.push_run` does). `vsid_limits` gives
+    the vsid range as two thresholds on `vsid_min` / `first_byte`. Masks are cached per
+    pattern: a few hundred patterns cover a whole sampling run."""
 
     def __init__(self, expansions, vocab_size: int, eos_id: int):
         width = max(len(run) for run in expansions)
@@ -433,6 +434,8 @@ class KindMask:
             out = boundary
         elif phase == VSID_LO:
             out = boundary[1:]
+        elif phase == MID:
+            out = [K_MID] + boundary
         else:
             n_tri, n_edge = len(grammar.star[1]), len(grammar.star[0])
             e = X_E_NO3 if phase == TRI and grammar.vlabel == V0 else X_E
@@ -447,12 +450,7 @@ class KindMask:
             else:
                 labels += [e] * (n_edge - first)
             labels.append(K_MID)
-            if phase == OFFSET:
-                out = _OFFSET_EXPECT[k:] + labels + boundary
-            elif phase == MID:
-                out = [K_MID] + boundary
-            else:
-                out = labels + boundary
+            out = (_OFFSET_EXPECT[k:] if phase == OFFSET else []) + labels + boundary
         out = out[:self.width] + [X_ANY] * (self.width - len(out))
         return (tuple(out), eos_ok and phase == VSID_HI)
 
@@ -474,10 +472,9 @@ class KindMask:
 
         The vsid range is the one check that depends on the vertex count, so it is kept
         out of the cached patterns and applied as two comparisons per step."""
-        big = 1 << 30
         if grammar.phase == VSID_HI:
             n = grammar.replay.n_vertices
-            return (0 if n >= grammar.max_vertices else n), big
+            return (0 if n >= grammar.max_vertices else n), NO_LIMIT
         if grammar.phase == VSID_LO:
-            return big, grammar.replay.n_vertices - (grammar.vsid << 8)
-        return big, big
+            return NO_LIMIT, grammar.replay.n_vertices - (grammar.vsid << 8)
+        return NO_LIMIT, NO_LIMIT

@@ -30,11 +30,12 @@ from pathlib import Path
 
 import torch
 
-from .grammar import Grammar, KindMask
+from .grammar import NO_LIMIT, Grammar, KindMask
 from .psc import PSC
 from .tokens import BOS, CATEGORY0, EOS
 
-__all__ = ["SampleSettings", "Sample", "sample", "load_checkpoint"]
+__all__ = ["SampleSettings", "Sample", "sample", "load_checkpoint", "resolve_category",
+           "token_budget"]
 
 SHORTLIST = 16  # draws per sequence and step before the exact fallback
 MAX_PATTERNS = 4096  # kind-mask patterns kept on the device (4096 x 16k vocab: 64 MB)
@@ -102,6 +103,24 @@ def load_checkpoint(path, device="cpu"):
     return model.to(device).eval(), tokenizer, hparams.get("data_info") or {}
 
 
+def resolve_category(name: str | None, data_info: dict) -> tuple[int | None, int]:
+    """(category index or None, number of categories) for a category name of a checkpoint
+    (its `data_info`); no name: the first category of a conditional model."""
+    n_categories = int(data_info.get("n_categories", 0))
+    if name is None:
+        return (0 if n_categories else None), n_categories
+    names = list(data_info.get("categories", []))
+    if not n_categories or name not in names:
+        raise ValueError(f"--category {name!r}: the model knows "
+                         f"{names if n_categories else 'no categories (unconditional)'}")
+    return names.index(name), n_categories
+
+
+def token_budget(model, settings: SampleSettings) -> int:
+    """Model tokens per sequence, BOS included: settings.max_tokens within the context."""
+    return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+
+
 def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
     """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
     scores = logits.float()
@@ -135,7 +154,7 @@ class _Row:
             if run is None or run == (EOS,) or not self.grammar.push_run(run):
                 raise ValueError(f"prompt token {i} (id {int(token)}) does not fit the grammar")
             self.ids.append(int(token))
-        if prompt is not None and len(prompt):
+        if prompt:
             if not self.grammar.at_boundary:
                 raise ValueError("the prompt ends inside a split (it must end at a split "
                                  "boundary)")
@@ -170,7 +189,7 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
     if category is not None and not 0 <= category < n_categories:
         raise ValueError(f"category {category} out of range (the model has {n_categories})")
     prompt = [] if prompt is None else [int(t) for t in prompt]
-    budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+    budget = token_budget(model, settings)
     if len(prompt) + 3 >= budget:
         raise ValueError(f"the prompt has {len(prompt)} tokens: no room left in the "
                          f"{budget}-token budget")
@@ -190,7 +209,7 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
 
 def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset,
                   timing, masks):
-    budget = min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+    budget = token_budget(model, settings)
     cache = model.new_cache(len(rows), budget, device=device)
     prefix = torch.tensor([row.ids for row in rows], device=device)
     starts = _first_tokens(tokenizer)
@@ -264,7 +283,7 @@ class _MaskTable:
         for row in rows:
             if row.stop is not None:
                 ids.append(self._id(None))
-                limits.append((1 << 30, 1 << 30))
+                limits.append((NO_LIMIT, NO_LIMIT))
                 continue
             grammar = row.grammar
             ids.append(self._id(self.kinds.expected(grammar,
