@@ -1,8 +1,8 @@
 """The application commands of `armesh`: refine, skeleton, edit and view.
 
 Kept apart from `armesh.cli` (geometry and token commands) and `armesh.cli_model` (model
-commands) so each file stays short;
-`armesh.cli.build_parser` adds these parsers and reports their errors the same way.
+commands) so each file stays short; `armesh.cli.build_parser` adds these parsers and
+reports their errors the same way.
 """
 
 from __future__ import annotations
