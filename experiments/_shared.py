@@ -15,7 +15,7 @@ MESHES = ["suzanne", "woody", "beetle", "cow", "spot", "teapot", "fandisk", "sta
 
 
 def load_mesh(name):
-    from armesh.io import load
+    from armesh.geometry.io import load
 
     return load(MESH_DIR / f"{name}.obj")[0]
 
@@ -30,7 +30,7 @@ def import_libpsc():
 def libpsc_input(sc, penalties=(0.0, 1.0, 1.0), jitter=1e-5, seed=42):
     """libpsc's own recipe on our cleaned complex: 1e-5 jitter (seed 42), boundary and
     graded sharp edges as weighted edges."""
-    from armesh.gslim import edge_penalty_weights
+    from armesh.geometry.gslim import edge_penalty_weights
 
     v = sc.vertices + np.random.RandomState(seed).randn(*sc.vertices.shape) * jitter
     w = edge_penalty_weights(sc) * penalties[1]

@@ -21,7 +21,7 @@ from _shared import ROOT, machine
 
 
 def run(name, model, tokenizer, batch, n_categories=0):
-    from armesh.sample import SampleSettings, sample
+    from armesh.generate.sampler import SampleSettings, sample
 
     timing = {}
     settings = SampleSettings(max_vertices=60, min_vertices=60, max_tokens=4096,
@@ -57,7 +57,7 @@ def write(rows, path, title, vocab):
 
 
 def trained(checkpoint):
-    from armesh.sample import load_checkpoint
+    from armesh.generate.sampler import load_checkpoint
 
     model, tokenizer, info = load_checkpoint(checkpoint)
     n_categories = int(info.get("n_categories", 0))
@@ -72,11 +72,11 @@ def main():
     args = parser.parse_args()
     if args.checkpoint:
         return trained(args.checkpoint)
-    from armesh.bpe import BPETokenizer
+    from armesh.tokens.bpe import BPETokenizer
     from armesh.data.procedural import generate
-    from armesh.gslim import encode
-    from armesh.model import GPT, GPTConfig
-    from armesh.tokens import encode_psc, split_segments
+    from armesh.geometry.gslim import encode
+    from armesh.model.network import GPT, GPTConfig
+    from armesh.tokens.layout import encode_psc, split_segments
 
     shapes = [generate(c, s) for c in ("chair", "table", "bench", "lamp") for s in range(6)]
     tokenizer = BPETokenizer.train([split_segments(*encode_psc(encode(sc))) for sc in shapes],

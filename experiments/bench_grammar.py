@@ -24,10 +24,11 @@ from tokens_report import augment, simplify_to_triangles
 
 
 def main():
-    from armesh.bpe import BPETokenizer
-    from armesh.grammar import Grammar, VocabularyTrie
-    from armesh.gslim import encode
-    from armesh.tokens import decode_tokens, encode_psc, split_segments
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.tokens.grammar import Grammar, VocabularyTrie
+    from armesh.geometry.gslim import encode
+    from armesh.tokens.layout import encode_psc, split_segments
+    from armesh.tokens.decode import decode_tokens
 
     rng = np.random.default_rng(0)
     small = {name: simplify_to_triangles(load_mesh(name)) for name in MESHES}

@@ -25,7 +25,7 @@ def worker(method: str, name: str) -> dict:
     sc = load_mesh(name)
     out = {"vertices": sc.n_vertices}
     if method == "armesh":
-        from armesh.gslim import GSlim
+        from armesh.geometry.gslim import GSlim
 
         t0 = time.perf_counter()
         run = GSlim(sc)

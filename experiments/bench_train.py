@@ -30,7 +30,7 @@ def packed_batch(rows, context, vocab, device):
 
 
 def measure(name, cfg, context, rows, steps, vocab, device):
-    from armesh.model import GPT, GPTConfig, autocast_context
+    from armesh.model.network import GPT, GPTConfig, autocast_context
 
     model = GPT(GPTConfig(vocab_size=vocab, max_seq_len=context, **cfg)).to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)

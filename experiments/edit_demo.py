@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.complex import SimplicialComplex
-from armesh.edit import edit_file
-from armesh.io import clean, read_arrays, save
-from armesh.render import contact_sheet, normalization, render, save_png
-from armesh.skeleton import load_skeleton, make_skeleton, save_skeleton
+from armesh.geometry.complex import SimplicialComplex
+from armesh.apps.edit import edit_file
+from armesh.geometry.io import clean, read_arrays, save
+from armesh.eval.render import contact_sheet, normalization, render, save_png
+from armesh.apps.skeleton import load_skeleton, make_skeleton, save_skeleton
 
 ROOT = Path(__file__).resolve().parents[1]
 MESH_DIR = ROOT.parent / "shared" / "meshes"

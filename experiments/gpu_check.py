@@ -46,7 +46,7 @@ def _sync(device):
 
 
 def check_backends(lines, device, context=2048):
-    from armesh.model import GPT, GPTConfig, autocast_context
+    from armesh.model.network import GPT, GPTConfig, autocast_context
 
     lines += ["## Attention backends vs reference (bf16 autocast, packed 2 x 2048, 4 docs)", "",
               "| backend | forward max err | grad max err | status |", "|---|---|---|---|"]
@@ -75,7 +75,7 @@ def check_backends(lines, device, context=2048):
 
 
 def train_speed(lines, device, compile_model, steps=8, size=(12, 12, 768, 8, 8192)):
-    from armesh.model import GPT, GPTConfig, autocast_context, maybe_compile
+    from armesh.model.network import GPT, GPTConfig, autocast_context, maybe_compile
 
     n_layer, n_head, n_embd, rows, context = size
     docs = 8
@@ -115,12 +115,12 @@ def train_speed(lines, device, compile_model, steps=8, size=(12, 12, 768, 8, 819
 
 def generation_speed(lines, device, batch=64, n_vertices=200, size=(12, 12, 768)):
     """Seconds per shape for constrained sampling of `batch` shapes of `n_vertices`."""
-    from armesh.bpe import BPETokenizer
+    from armesh.tokens.bpe import BPETokenizer
     from armesh.data.procedural import generate
-    from armesh.gslim import encode
-    from armesh.model import GPT, GPTConfig, autocast_context
-    from armesh.sample import SampleSettings, sample
-    from armesh.tokens import encode_psc, split_segments
+    from armesh.geometry.gslim import encode
+    from armesh.model.network import GPT, GPTConfig, autocast_context
+    from armesh.generate.sampler import SampleSettings, sample
+    from armesh.tokens.layout import encode_psc, split_segments
 
     shapes = [generate(c, k) for c in ("chair", "table", "bench", "lamp") for k in range(6)]
     tokenizer = BPETokenizer.train([split_segments(*encode_psc(encode(sc))) for sc in shapes],

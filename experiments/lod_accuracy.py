@@ -67,7 +67,7 @@ def main():
     parser.add_argument("--out", default=str(ROOT / "experiments" / "results" / "lod_accuracy.md"))
     args = parser.parse_args()
 
-    from armesh.gslim import encode
+    from armesh.geometry.gslim import encode
 
     lines = [
         "# LOD accuracy: Chamfer (x1e3) and Hausdorff (x1e2) to the original",

@@ -23,10 +23,10 @@ def main():
     parser.add_argument("--checkpoint", required=True)
     parser.add_argument("--vertices", type=int, default=20)
     args = parser.parse_args()
-    from armesh.cli import main as armesh
+    from armesh.cli.main import main as armesh
     from armesh.data.procedural import generate
-    from armesh.gslim import simplify_to
-    from armesh.io import save
+    from armesh.geometry.gslim import simplify_to
+    from armesh.geometry.io import save
 
     results = ROOT / "experiments" / "results"
     with tempfile.TemporaryDirectory() as tmp:

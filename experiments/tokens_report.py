@@ -29,7 +29,7 @@ FRACTIONS = (0.1, 0.2, 0.5)
 
 
 def simplify_to_triangles(sc, max_triangles=800):
-    from armesh.gslim import GSlim
+    from armesh.geometry.gslim import GSlim
 
     run = GSlim(sc)
     target = min(sc.n_vertices, max_triangles // 2 + 40)
@@ -43,8 +43,8 @@ def simplify_to_triangles(sc, max_triangles=800):
 
 
 def augment(sc, rng):
-    from armesh.complex import SimplicialComplex
-    from armesh.io import normalize_unit_cube
+    from armesh.geometry.complex import SimplicialComplex
+    from armesh.geometry.io import normalize_unit_cube
 
     v = sc.vertices * rng.uniform(0.75, 1.25, size=3)
     return SimplicialComplex(normalize_unit_cube(v)[0], sc.edges, sc.triangles)
@@ -68,9 +68,9 @@ def our_prefix(psc, tokens, segments, budget_tokens):
 
 
 def main():
-    from armesh.bpe import BPETokenizer
-    from armesh.gslim import encode
-    from armesh.tokens import encode_psc, split_segments
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.geometry.gslim import encode
+    from armesh.tokens.layout import encode_psc, split_segments
 
     rng = np.random.default_rng(0)
     shapes, small = {}, {}

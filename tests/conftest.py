@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armesh.complex import SimplicialComplex, triangle_edges
+from armesh.geometry.complex import SimplicialComplex, triangle_edges
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_MESHES = ROOT.parent / "shared" / "meshes"
@@ -90,7 +90,7 @@ SUZANNE = SHARED_MESHES / "suzanne.obj"  # quads, vn lines, comments
 def tube_text(n_around=12, n_along=12, radius=0.3, length=2.0):
     """An open tube of quads with vt/vn/groups/colours, CRLF on some lines, an exact
     duplicate vertex, an unreferenced vertex, a wire (l) and a point (p)."""
-    lines = ["# tube for armesh.edit tests", "mtllib tube.mtl", "o tube", "g side"]
+    lines = ["# tube for armesh.apps.edit tests", "mtllib tube.mtl", "o tube", "g side"]
     for j in range(n_along):
         for i in range(n_around):
             a = 2 * np.pi * i / n_around
@@ -122,13 +122,13 @@ def tube(tmp_path):
 
 @pytest.fixture(scope="session")
 def suzanne_skeleton():
-    from armesh.skeleton import make_skeleton
+    from armesh.apps.skeleton import make_skeleton
 
     return make_skeleton(SUZANNE, 40)
 
 
 def write_moved(path, skeleton, moved):
     """A skeleton OBJ with the skeleton's connectivity and `moved` vertices."""
-    from armesh.io import save
+    from armesh.geometry.io import save
 
     save(path, SimplicialComplex(moved, skeleton.complex.edges, skeleton.complex.triangles))

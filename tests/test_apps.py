@@ -4,11 +4,11 @@ import json
 
 import numpy as np
 
-from armesh.complex import SimplicialComplex
+from armesh.geometry.complex import SimplicialComplex
 from armesh.data.procedural import generate
-from armesh.gslim import simplify_to
-from armesh.io import load, read_arrays, save
-from armesh.psc import PSC
+from armesh.geometry.gslim import simplify_to
+from armesh.geometry.io import load, read_arrays, save
+from armesh.geometry.psc import PSC
 
 from test_cli import run_cli
 
@@ -74,8 +74,8 @@ def test_view_command(tmp_path):
     psc_file = tmp_path / "chair.psc.jsonl"
     code, _, err = run_cli("encode", tmp_path / "none.obj", "-o", psc_file)
     assert code == 2
-    from armesh.examples import chair
-    from armesh.gslim import encode
+    from armesh.geometry.examples import chair
+    from armesh.geometry.gslim import encode
 
     encode(chair()).save(psc_file)
     code, stdout, err = run_cli("view", psc_file, "--vertices", "5")

@@ -5,9 +5,11 @@ import time
 import numpy as np
 import pytest
 
-from armesh import gslim, io, tokens
-from armesh.bpe import BPEError, BPETokenizer
-from armesh.complex import SimplicialComplex
+from armesh.geometry import gslim
+from armesh.geometry import io
+from armesh.tokens import layout as tokens
+from armesh.tokens.bpe import BPEError, BPETokenizer
+from armesh.geometry.complex import SimplicialComplex
 
 from conftest import SHARED_MESHES, SMALL_MESHES
 

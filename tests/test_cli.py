@@ -5,9 +5,9 @@ import sys
 import numpy as np
 import pytest
 
-from armesh.cli import main
-from armesh.io import load
-from armesh.psc import PSC
+from armesh.cli.main import main
+from armesh.geometry.io import load
+from armesh.geometry.psc import PSC
 
 from conftest import SHARED_MESHES
 
@@ -58,7 +58,7 @@ def test_demo(tmp_path):
     assert code == 0, err
     assert (tmp_path / "chair.psc.jsonl").exists()
     assert len(list(tmp_path.glob("chair_lod_*.obj"))) == 6
-    from armesh.examples import chair
+    from armesh.geometry.examples import chair
 
     assert load(tmp_path / "chair_lod_100.obj", normalize=False)[0].n_vertices == chair().n_vertices
 
@@ -122,8 +122,8 @@ def test_missing_target_and_unknown_output(tmp_path):
 def test_tokenize_detokenize_and_bpe_train(tmp_path):
     folder = tmp_path / "shapes"
     folder.mkdir()
-    from armesh.gslim import simplify_to
-    from armesh.io import save
+    from armesh.geometry.gslim import simplify_to
+    from armesh.geometry.io import save
 
     for name in ("suzanne", "woody"):
         save(folder / f"{name}.obj", simplify_to(load(SHARED_MESHES / f"{name}.obj")[0], 120))
@@ -166,7 +166,7 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     import json as _json
 
     from armesh.data.procedural import generate
-    from armesh.io import save
+    from armesh.geometry.io import save
 
     ckpt = tiny_checkpoint
     samples = tmp_path / "samples"

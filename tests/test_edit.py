@@ -1,15 +1,15 @@
-"""Skeleton editing: deformation (armesh.deform) and mesh files (armesh.edit)."""
+"""Skeleton editing: deformation (armesh.apps.deform) and mesh files (armesh.apps.edit)."""
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from armesh.complex import SimplicialComplex
-from armesh.deform import (deform, displacements, skeleton_rotations, skeleton_weights,
+from armesh.geometry.complex import SimplicialComplex
+from armesh.apps.deform import (deform, displacements, skeleton_rotations, skeleton_weights,
                            target_displacements)
-from armesh.edit import edit_file
-from armesh.io import MeshError, clean_with_map, read_arrays
-from armesh.skeleton import Skeleton, make_skeleton, save_skeleton, sidecar_path
+from armesh.apps.edit import edit_file
+from armesh.geometry.io import MeshError, clean_with_map, read_arrays
+from armesh.apps.skeleton import Skeleton, make_skeleton, save_skeleton, sidecar_path
 
 from conftest import SUZANNE, write_moved
 

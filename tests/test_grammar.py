@@ -1,10 +1,11 @@
 import numpy as np
 import pytest
 
-from armesh.gslim import encode, simplify_to
-from armesh.grammar import Grammar, VocabularyTrie
-from armesh.io import load
-from armesh.tokens import BOS, CATEGORY0, EOS, TokenError, decode_tokens, encode_psc
+from armesh.geometry.gslim import encode, simplify_to
+from armesh.tokens.grammar import Grammar, VocabularyTrie
+from armesh.geometry.io import load
+from armesh.tokens.layout import BOS, CATEGORY0, EOS, TokenError, encode_psc
+from armesh.tokens.decode import decode_tokens
 
 from conftest import SHARED_MESHES, assert_valid
 
@@ -114,8 +115,8 @@ def test_trie_mask_matches_stepping_each_entry():
 
 
 def test_bpe_level_mask_agrees_with_stepping_base_grammar():
-    from armesh.bpe import BPETokenizer
-    from armesh.tokens import split_segments
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.tokens.layout import split_segments
 
     sc, _ = load(SHARED_MESHES / "beetle.obj")
     seqs = [split_segments(*encode_psc(encode(simplify_to(sc, n)))) for n in (60, 90, 120)]
@@ -139,7 +140,7 @@ def test_bpe_level_mask_agrees_with_stepping_base_grammar():
 
 
 def test_kind_mask_never_rules_out_a_valid_entry():
-    from armesh.grammar import KindMask
+    from armesh.tokens.kindmask import KindMask
 
     rng = np.random.default_rng(5)
     sc, _ = load(SHARED_MESHES / "suzanne.obj")
@@ -171,7 +172,8 @@ def test_kind_mask_never_rules_out_a_valid_entry():
 
 
 def test_kind_mask_vsid_limits_are_exact_for_vsid_entries():
-    from armesh.grammar import VSID_HI, VSID_LO, KindMask
+    from armesh.tokens.grammar import VSID_HI, VSID_LO
+    from armesh.tokens.kindmask import KindMask
 
     expansions = [(t,) for t in range(CATEGORY0)] + [(0, b) for b in range(0, 256, 7)] + [
         (1, 3), (1, 3, 256), (0, 9, 300, 301)]

@@ -5,10 +5,10 @@ import sys
 import numpy as np
 import pytest
 
-from armesh.complex import SimplicialComplex
-from armesh.gslim import (GSlim, GSlimSettings, candidate_pairs, edge_penalty_weights,
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.gslim import (GSlim, GSlimSettings, candidate_pairs, edge_penalty_weights,
                           encode, encode_with_ids, simplify_to, vertex_quadrics)
-from armesh.io import load
+from armesh.geometry.io import load
 
 from conftest import ALL_MESHES, ROOT, mesh_id
 
@@ -109,7 +109,7 @@ def test_deterministic_in_process_and_across_hash_seeds(tmp_path):
     path = ROOT.parent / "shared" / "meshes" / "teapot.obj"  # several components
     first = _encode_bytes(path, tmp_path)
     assert first == _encode_bytes(path, tmp_path)
-    code = ("import sys; from armesh.io import load; from armesh.gslim import encode;"
+    code = ("import sys; from armesh.geometry.io import load; from armesh.geometry.gslim import encode;"
             "encode(load(sys.argv[1])[0]).save(sys.argv[2])")
     out = tmp_path / "b.psc.jsonl"
     subprocess.run([sys.executable, "-c", code, str(path), str(out)], check=True,

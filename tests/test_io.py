@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from armesh.complex import SimplicialComplex
-from armesh.io import MeshError, check_arrays, clean, clean_with_map, load, save
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.io import MeshError, check_arrays, clean, clean_with_map, load, save
 
 from conftest import ALL_MESHES, mesh_id
 

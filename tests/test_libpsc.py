@@ -8,10 +8,10 @@ on jittered (1e-3) coarse versions of the shared meshes, where every split must 
 import numpy as np
 import pytest
 
-from armesh.complex import SimplicialComplex
-from armesh.gslim import GSlimSettings, edge_penalty_weights, encode, simplify_to
-from armesh.io import load
-from armesh.psc import _LIBPSC_LABEL
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.gslim import GSlimSettings, edge_penalty_weights, encode, simplify_to
+from armesh.geometry.io import load
+from armesh.geometry.psc import _LIBPSC_LABEL
 
 from conftest import SHARED_MESHES, jittered, load_libpsc
 

@@ -3,12 +3,13 @@
 import torch
 import torch.nn.functional as F
 
-from armesh.bpe import BPETokenizer
+from armesh.tokens.bpe import BPETokenizer
 from armesh.data.datamodule import pack_rows
 from armesh.data.procedural import generate
-from armesh.gslim import encode
-from armesh.model import GPT, GPTConfig
-from armesh.tokens import decode_tokens, encode_psc, split_segments
+from armesh.geometry.gslim import encode
+from armesh.model.network import GPT, GPTConfig
+from armesh.tokens.layout import encode_psc, split_segments
+from armesh.tokens.decode import decode_tokens
 
 
 def test_tiny_model_memorizes_four_procedural_shapes():

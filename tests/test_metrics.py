@@ -1,11 +1,11 @@
-"""Tests of armesh.metrics: sampling, Chamfer, MMD / COV / 1-NNA, EMD, FID / KID."""
+"""Tests of armesh.eval.metrics: sampling, Chamfer, MMD / COV / 1-NNA, EMD, FID / KID."""
 
 import numpy as np
 import pytest
 import torch
 
-from armesh.complex import SimplicialComplex
-from armesh.metrics import (
+from armesh.geometry.complex import SimplicialComplex
+from armesh.eval.metrics import (
     InceptionFeatures,
     chamfer_matrix,
     emd_matrix,

@@ -1,10 +1,10 @@
-"""Tests of the GPT in armesh.model: attention backends, packing, the KV cache, init."""
+"""Tests of the GPT in armesh.model.network: attention backends, packing, the KV cache, init."""
 
 import pytest
 
 torch = pytest.importorskip("torch")
 
-from armesh.model import (  # noqa: E402
+from armesh.model.network import (  # noqa: E402
     GPT,
     GPTConfig,
     KVCache,
@@ -303,7 +303,7 @@ def _varlen_emulator(q, k, v, cu_q, cu_k, max_q, max_k, window_size=(-1, -1), **
 def test_cuda_backend_paths_with_cpu_stand_ins(backend, monkeypatch):
     import warnings
 
-    import armesh.model as model_module
+    import armesh.model.network as model_module
     from torch.nn.attention.flex_attention import flex_attention
 
     monkeypatch.setattr(model_module, "backend_unavailable", lambda *a: None)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from armesh.complex import SimplicialComplex
+from armesh.geometry.complex import SimplicialComplex
 from armesh.data.procedural import CATEGORIES, MAX_TRIANGLES, generate, generate_set
-from armesh.gslim import GSlim
+from armesh.geometry.gslim import GSlim
 
 N_SEEDS = 50
 

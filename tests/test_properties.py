@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armesh.complex import SimplicialComplex, canonical_rows
-from armesh.gslim import GSlim, GSlimSettings
-from armesh.psc import Replay, check_labels
+from armesh.geometry.complex import SimplicialComplex, canonical_rows
+from armesh.geometry.gslim import GSlim, GSlimSettings
+from armesh.geometry.psc import Replay, check_labels
 
 from conftest import assert_valid
 

@@ -3,8 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from armesh.gslim import encode
-from armesh.psc import (E0, E1, E2, E3, F0, F1, F2, PSC, PSCError, Replay, Split, V0, V1,
+from armesh.geometry.gslim import encode
+from armesh.geometry.psc import (E0, E1, E2, E3, F0, F1, F2, PSC, PSCError, Replay, Split, V0, V1,
                         check_labels)
 
 

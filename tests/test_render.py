@@ -5,9 +5,9 @@ import zlib
 import numpy as np
 import pytest
 
-import armesh.render as rmod
-from armesh.complex import SimplicialComplex
-from armesh.render import (BACKGROUND, FID_VIEWS, backend_name, contact_sheet, lod_strip,
+import armesh.eval.render as rmod
+from armesh.geometry.complex import SimplicialComplex
+from armesh.eval.render import (BACKGROUND, FID_VIEWS, backend_name, contact_sheet, lod_strip,
                            render, save_png)
 
 HAVE_GL = backend_name() == "gl"
@@ -174,7 +174,7 @@ def test_contact_sheet_shape_and_labels():
 
 
 def test_lod_strip_from_complexes_and_replay():
-    from armesh.psc import Replay
+    from armesh.geometry.psc import Replay
 
     fine = cube()
     coarse = SimplicialComplex.from_simplices(fine.vertices[:3], [[0, 1]])

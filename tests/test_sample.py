@@ -2,12 +2,13 @@ import numpy as np
 import pytest
 import torch
 
-from armesh.bpe import BPETokenizer
+from armesh.tokens.bpe import BPETokenizer
 from armesh.data.procedural import generate
-from armesh.gslim import encode
-from armesh.model import GPT, GPTConfig
-from armesh.sample import SampleSettings, _filtered_scores, sample
-from armesh.tokens import decode_tokens, encode_psc, split_segments
+from armesh.geometry.gslim import encode
+from armesh.model.network import GPT, GPTConfig
+from armesh.generate.sampler import SampleSettings, _filtered_scores, sample
+from armesh.tokens.layout import encode_psc, split_segments
+from armesh.tokens.decode import decode_tokens
 
 from conftest import assert_valid
 
@@ -95,8 +96,8 @@ def test_bad_arguments(tokenizer, untrained):
 
 
 def test_prompt_is_kept_and_pinned_vertices_stay(tokenizer, untrained):
-    from armesh.gslim import simplify_to
-    from armesh.refine import make_prompt
+    from armesh.geometry.gslim import simplify_to
+    from armesh.apps.refine import make_prompt
 
     coarse = simplify_to(generate("table", 3), 12)
     prompt = make_prompt(coarse, tokenizer, category=1)
@@ -138,8 +139,8 @@ def test_first_token_follows_the_masked_distribution(tokenizer, untrained):
     The untrained logits are nearly flat, so a low temperature gives them a shape."""
     from scipy.stats import chisquare
 
-    from armesh.grammar import Grammar, VocabularyTrie
-    from armesh.tokens import BOS, CATEGORY0
+    from armesh.tokens.grammar import Grammar, VocabularyTrie
+    from armesh.tokens.layout import BOS, CATEGORY0
 
     grammar = Grammar(4)
     grammar.push(BOS)
@@ -164,7 +165,7 @@ def test_first_token_follows_the_masked_distribution(tokenizer, untrained):
 
 
 def test_bounded_pattern_cache_gives_the_same_samples(tokenizer, untrained, monkeypatch):
-    import armesh.sample as sampler
+    import armesh.generate.sampler as sampler
 
     settings = SampleSettings(max_tokens=120, batch_size=8, seed=3)
     a = sample(untrained, tokenizer, 8, settings, category=0, n_categories=4)

@@ -1,14 +1,14 @@
-"""Skeletons (armesh.skeleton): ancestors, the PSC state, the raw vertex map, files."""
+"""Skeletons (armesh.apps.skeleton): ancestors, the PSC state, the raw vertex map, files."""
 
 import json
 
 import numpy as np
 import pytest
 
-from armesh.examples import chair
-from armesh.gslim import encode, encode_with_ids
-from armesh.io import MeshError, clean_with_map, load, read_arrays
-from armesh.skeleton import (ancestors, load_skeleton, make_skeleton, save_skeleton,
+from armesh.geometry.examples import chair
+from armesh.geometry.gslim import encode, encode_with_ids
+from armesh.geometry.io import MeshError, clean_with_map, load, read_arrays
+from armesh.apps.skeleton import (ancestors, load_skeleton, make_skeleton, save_skeleton,
                              sidecar_path)
 
 from conftest import SUZANNE, write_moved

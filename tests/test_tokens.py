@@ -1,12 +1,11 @@
 import numpy as np
 import pytest
 
-from armesh.gslim import GSlim, encode, simplify_to
-from armesh.io import load
-from armesh.psc import PSC, Split, V0
-from armesh.tokens import (BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, PAD,
-                           TokenError, VLABEL0, decode_tokens, encode_psc, fp16_bytes,
-                           fp16_from_bytes, iter_decode)
+from armesh.geometry.gslim import GSlim, encode, simplify_to
+from armesh.geometry.io import load
+from armesh.geometry.psc import PSC, Split, V0
+from armesh.tokens.layout import BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, PAD, TokenError, VLABEL0, encode_psc, fp16_bytes, fp16_from_bytes
+from armesh.tokens.decode import decode_tokens, iter_decode
 
 from conftest import ALL_MESHES, SHARED_MESHES, assert_valid, mesh_id
 

@@ -29,7 +29,7 @@ def write_meshgpt_pickle(path):
 
 def write_mesh_folder(folder):
     from armesh.data.procedural import generate
-    from armesh.io import save
+    from armesh.geometry.io import save
 
     folder.mkdir()
     for k in range(3):
@@ -95,7 +95,7 @@ def real_steps(cfg, steps):
 def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, data_paths):
     import torch
 
-    from armesh.lit import ARMeshLM
+    from armesh.model.module import ARMeshLM
 
     train(real_steps(compose_tiny("demo", tmp_path, data_paths), 2))
     last = tmp_path / "out" / "checkpoints" / "last.ckpt"

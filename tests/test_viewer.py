@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from conftest import SHARED_MESHES
 
-from armesh import gslim
-from armesh.complex import SimplicialComplex
-from armesh.examples import chair
-from armesh.psc import PSC, V1, PSCError, Split
-from armesh.viewer import at_level, timeline, viewer_html, write_viewer
+from armesh.geometry import gslim
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.examples import chair
+from armesh.geometry.psc import PSC, V1, PSCError, Split
+from armesh.eval.viewer import at_level, timeline, viewer_html, write_viewer
 
 CHROMIUM = "/usr/bin/chromium"
 BASE_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update",
@@ -102,7 +102,7 @@ def test_timeline_matches_every_level_of_a_real_mesh():
     path = SHARED_MESHES / "woody.obj"
     if not path.exists():
         pytest.skip(f"{path} not present")
-    from armesh.io import load
+    from armesh.geometry.io import load
 
     psc = gslim.encode(load(path)[0])
     tl = timeline(psc)
@@ -216,7 +216,7 @@ def test_large_mesh_builds_fast_and_small(tmp_path):
     path = SHARED_MESHES / "stanford-bunny.obj"
     if not path.exists():
         pytest.skip(f"{path} not present")
-    from armesh.io import load
+    from armesh.geometry.io import load
 
     psc = gslim.encode(load(path)[0])
     start = time.perf_counter()

@@ -29,8 +29,8 @@ class SampleMetrics(L.Callback):
 
     def _reference_clouds(self, trainer):
         if self._references is None:
-            from .data.datamodule import decoded_shapes
-            from .metrics import sample_point_clouds
+            from armesh.data.datamodule import decoded_shapes
+            from armesh.eval.metrics import sample_point_clouds
 
             shapes = decoded_shapes(trainer.datamodule.directory, "val", self.n_reference)
             self._references = sample_point_clouds(shapes, n=self.points, seed=1) if shapes else None
@@ -44,10 +44,10 @@ class SampleMetrics(L.Callback):
         references = self._reference_clouds(trainer)
         if references is None:
             return
-        from .bpe import BPETokenizer
-        from .metrics import mmd_cov_1nna, sample_point_clouds
-        from .render import contact_sheet, render, save_png
-        from .sample import SampleSettings, sample
+        from armesh.tokens.bpe import BPETokenizer
+        from armesh.eval.metrics import mmd_cov_1nna, sample_point_clouds
+        from armesh.eval.render import contact_sheet, render, save_png
+        from armesh.generate.sampler import SampleSettings, sample
 
         info = pl_module.hparams.get("data_info") or {}
         n_categories = int(info.get("n_categories", 0))

@@ -17,8 +17,8 @@ def build_datamodule(cfg):
     import hydra
     from omegaconf import OmegaConf
 
-    from .data.datamodule import ARMeshDataModule
-    from .data.preprocess import PreprocessSettings
+    from armesh.data.datamodule import ARMeshDataModule
+    from armesh.data.preprocess import PreprocessSettings
 
     data = cfg.data
     source_cfg = OmegaConf.to_container(data.source, resolve=True)
@@ -41,7 +41,7 @@ def train(cfg):
     import lightning as L
     from omegaconf import OmegaConf
 
-    from .lit import ARMeshLM
+    from armesh.model.module import ARMeshLM
 
     L.seed_everything(cfg.seed, workers=True)
     datamodule = build_datamodule(cfg)
@@ -78,7 +78,7 @@ def train(cfg):
 def main():
     import hydra
 
-    from .data.sources import DataError
+    from armesh.data.sources import DataError
 
     @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
     def _main(cfg):

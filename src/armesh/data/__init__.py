@@ -1,5 +1,7 @@
-"""Embedded default data: procedural furniture in the paper's four ShapeNet categories.
+"""Layer 3, data: shape sources (`sources`; `procedural` furniture is the embedded
+default), preprocessing into token caches (`preprocess`) and the packed-batch
+datamodule (`datamodule`).
 
-`armesh.data.procedural` makes chairs, tables, benches and lamps from low-poly parts, so
-training, sampling and the experiments have a data set with no download at all.
+Imports the geometry and tokens layers (preprocessing workers need nothing more), and
+torch / lightning in the datamodule; never model, eval or above.
 """

@@ -23,8 +23,8 @@ try:
 except ImportError:  # the data code itself does not need Lightning
     L = None
 
-from .preprocess import ShardError, verify_shards
-from .sources import DataError
+from armesh.data.preprocess import ShardError, verify_shards
+from armesh.data.sources import DataError
 
 __all__ = ["TokenShards", "pack_rows", "decoded_shapes", "ARMeshDataModule"]
 
@@ -94,8 +94,8 @@ def decoded_shapes(directory, split="val", limit: int | None = None) -> list:
     """The complexes a cache's sequences decode to (references for the metrics)."""
     from itertools import islice
 
-    from ..bpe import BPETokenizer
-    from ..tokens import decode_tokens
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.tokens.decode import decode_tokens
 
     directory = Path(directory)
     meta = verify_shards(directory)
@@ -166,13 +166,13 @@ class ARMeshDataModule(_Base):
         self.meta = None
 
     def prepare_data(self):
-        from .preprocess import preprocess
+        from armesh.data.preprocess import preprocess
 
         self.directory = preprocess(self.source(), self.cache_root, self.settings,
                                     workers=self.preprocess_workers)
 
     def setup(self, stage=None):
-        from .preprocess import cache_dir
+        from armesh.data.preprocess import cache_dir
 
         self.directory = cache_dir(self.cache_root, self.settings)
         try:

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..io import atomic_write
-from .sources import DataError
+from armesh import __version__
+from armesh.geometry.io import atomic_write
+from armesh.data.sources import DataError
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
            "verify_shards", "ShardError", "code_version"]
@@ -64,10 +64,11 @@ def code_version() -> str:
     """Package version plus a hash of the modules that make tokens: editing GSlim, the
     layout or the BPE changes every cache key, so no stale cache is ever reused."""
     root = Path(__file__).resolve().parents[1]
+    files = [*sorted((root / "geometry").rglob("*.py")), *sorted((root / "tokens").rglob("*.py")),
+             *(root / "data" / name for name in ("procedural.py", "sources.py", "preprocess.py"))]
     digest = hashlib.sha256()
-    for name in ("complex.py", "io.py", "gslim.py", "psc.py", "tokens.py", "bpe.py",
-                 "data/procedural.py", "data/sources.py", "data/preprocess.py"):
-        digest.update((root / name).read_bytes())
+    for path in files:
+        digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
     return f"{__version__}+{digest.hexdigest()[:12]}"
 
 
@@ -77,8 +78,8 @@ def cache_dir(root, settings: PreprocessSettings) -> Path:
 
 def augment(sc, rng):
     """MeshGPT's recipe: per-axis scale in [0.75, 1.25], back to the unit cube, a small shift."""
-    from ..complex import SimplicialComplex
-    from ..io import normalize_unit_cube
+    from armesh.geometry.complex import SimplicialComplex
+    from armesh.geometry.io import normalize_unit_cube
 
     v = normalize_unit_cube(sc.vertices * rng.uniform(0.75, 1.25, size=3))[0]
     v = v + rng.uniform(-0.02, 0.02, size=3)
@@ -92,8 +93,8 @@ def _is_val(name: str, fraction: float) -> bool:
 # ----------------------------------------------------------------- stage 1
 def _encode_unit(job):
     """Worker: base tokens of every copy of every shape in one unit."""
-    from ..gslim import GSlimSettings, encode
-    from ..tokens import encode_psc
+    from armesh.geometry.gslim import GSlimSettings, encode
+    from armesh.tokens.layout import encode_psc
 
     unit, shapes, settings = job
     gslim = GSlimSettings(penalties=tuple(settings.penalties))
@@ -188,8 +189,8 @@ def verify_shards(directory) -> dict:
 def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
                shard: tuple = (0, 1), progress: bool = True, unit_size: int = UNIT_SIZE) -> Path:
     """Build (or reuse) the cache for `settings`; returns its folder."""
-    from ..bpe import BPETokenizer
-    from ..tokens import split_segments
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.tokens.layout import split_segments
 
     out = cache_dir(root, settings)
     meta = read_meta(out)

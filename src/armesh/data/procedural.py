@@ -10,7 +10,7 @@ style, arms, stretchers, pedestal, lamp arm...) is drawn at random.
 
 Conventions: y is up, the front of a chair or bench faces +z, the floor is y = 0 before
 normalization. The result is cleaned like a loaded file (coordinates rounded to 1e-6 as
-a six-decimal OBJ would hold them, coincident corners merged by `armesh.io.clean`) and
+a six-decimal OBJ would hold them, coincident corners merged by `armesh.geometry.io.clean`) and
 then normalized to the unit cube [-0.5, 0.5]^3 (bounding-box centre 0, longest side 1).
 
 Each shape depends only on (category, seed): the generator owns a
@@ -23,8 +23,8 @@ import zlib
 
 import numpy as np
 
-from ..complex import SimplicialComplex
-from ..io import clean, normalize_unit_cube
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.io import clean, normalize_unit_cube
 
 __all__ = ["CATEGORIES", "MAX_TRIANGLES", "generate", "generate_set"]
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..complex import SimplicialComplex
-from ..io import MESH_SUFFIXES, MeshError, clean, load, normalize_unit_cube
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.io import MESH_SUFFIXES, MeshError, clean, load, normalize_unit_cube
 
 __all__ = ["Shape", "DataError", "procedural", "shapenet_meshgpt", "mesh_folder",
            "simplify_to_triangles", "SHAPENET_SYNSETS"]
@@ -43,7 +43,7 @@ def _normalized(sc: SimplicialComplex) -> SimplicialComplex:
 
 def procedural(n_per_category: int = 100, seed: int = 0, categories=None):
     """The embedded default: procedural furniture (chair, table, bench, lamp)."""
-    from . import procedural as gen
+    from armesh.data import procedural as gen
 
     wanted = tuple(categories or gen.CATEGORIES)
     for category in wanted:
@@ -146,7 +146,7 @@ def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
 def simplify_to_triangles(sc: SimplicialComplex, max_faces: int) -> SimplicialComplex:
     """The finest GSlim level of detail with at most `max_faces` triangles (one GSlim run,
     one replay: the triangle count of every level is read off the PSC)."""
-    from ..gslim import encode
+    from armesh.geometry.gslim import encode
 
     psc = encode(sc)
     best = 1

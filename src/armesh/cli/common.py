@@ -1,0 +1,107 @@
+"""What several commands share: the error type, option groups and argument helpers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+class CLIError(ValueError):
+    """A problem with the user's input, reported in one line without a traceback."""
+
+
+def add_mesh_options(p) -> None:
+    p.add_argument("--no-normalize", action="store_true",
+                   help="keep the file's coordinates (default: fit into [-0.5, 0.5]^3)")
+    add_merge_tolerance(p)
+
+
+def add_merge_tolerance(p) -> None:
+    p.add_argument("--merge-tolerance", type=float, default=0.0,
+                   help="merge vertices closer than this (default 0: exact duplicates only)")
+
+
+def add_gslim_options(p) -> None:
+    p.add_argument("--penalties", type=float, nargs=3, default=(0.0, 1.0, 1.0),
+                   metavar=("V", "E", "F"), help="vertex, edge, face penalties (default 0 1 1)")
+    p.add_argument("--tie-break", choices=("small-star", "short-edge", "none"),
+                   default="small-star",
+                   help="order of equal-cost collapses (default: smaller stars, then shorter)")
+    p.add_argument("--cost-bins", type=int, default=8, metavar="K",
+                   help="costs within one 2^(1/K) bin count as equal (default 8; 0: exact, "
+                        "libpsc's order with --tie-break none)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+
+
+def add_target(p) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--vertices", type=int, help="vertex count of the output")
+    g.add_argument("--ratio", type=float, help="fraction of the splits (lod) or vertices (simplify)")
+
+
+def check_target(args) -> None:
+    if args.vertices is None and args.ratio is None:
+        raise CLIError("give --vertices N or --ratio R")
+
+
+def gslim_settings(args):
+    """The GSlim settings of the `add_gslim_options` group."""
+    from armesh.geometry.gslim import GSlimSettings
+
+    return GSlimSettings(penalties=tuple(args.penalties), tie_break=args.tie_break,
+                         cost_bins_per_octave=args.cost_bins)
+
+
+def load_mesh(path, args):
+    from armesh.geometry.io import load
+
+    return load(path, normalize=not args.no_normalize, merge_tolerance=args.merge_tolerance)
+
+
+def encode_file(path, args):
+    """(complex, PSC) of a mesh file, its source recorded in the PSC header."""
+    from armesh.geometry.gslim import encode
+
+    sc, report = load_mesh(path, args)
+    psc = encode(sc, gslim_settings(args), progress=not args.quiet)
+    psc.meta["source"] = {"path": str(path), **sc.summary(), "load": report.as_dict()}
+    return sc, psc
+
+
+def psc_of(path, args):
+    """A PSC from a .psc.jsonl/.psc file, or by encoding a mesh file."""
+    from armesh.geometry.psc import PSC, is_psc_path
+
+    return PSC.load(path) if is_psc_path(path) else encode_file(path, args)[1]
+
+
+def ratios(text: str) -> list[float]:
+    try:
+        values = [float(r) for r in text.split(",")]
+    except ValueError:
+        raise CLIError(f"--ratios must be comma-separated numbers, got {text!r}") from None
+    if not all(0 <= r <= 1 for r in values):
+        raise CLIError("--ratios must lie in [0, 1]")
+    return values
+
+
+def existing(path) -> Path:
+    path = Path(path)
+    if not path.exists():
+        raise CLIError(f"{path}: no such file or folder")
+    return path
+
+
+def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
+    """The options `generate` and `refine` share: category, filters, budget, run."""
+    p.add_argument("--category", help="category name (conditional models)")
+    p.add_argument("--temperature", type=float, default=1.0)
+    p.add_argument("--top-k", type=int)
+    p.add_argument("--top-p", type=float)
+    p.add_argument("--max-tokens", type=int, help=max_tokens_help)
+    p.add_argument("--batch-size", type=int, default=batch_size)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-render", action="store_true", help="no PNG pictures")
+    p.add_argument("-q", "--quiet", action="store_true")

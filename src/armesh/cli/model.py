@@ -1,0 +1,123 @@
+"""Model commands: preprocess, generate, evaluate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from armesh.cli.common import CLIError, add_sampling_options
+from armesh.cli.common import ratios as parse_ratios
+
+
+def cmd_preprocess(args):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from armesh.data.preprocess import preprocess, read_meta
+    from armesh.train import CONF_DIR, build_datamodule
+
+    try:
+        index, count = (int(x) for x in args.shard.split("/"))
+        if not 0 <= index < count:
+            raise ValueError
+    except ValueError:
+        raise CLIError(f"--shard must be i/n with 0 <= i < n, got {args.shard!r}") from None
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    overrides = ([f"+experiment={args.experiment}"] if args.experiment else []) + args.overrides
+    try:
+        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+            cfg = compose("train", overrides=overrides)
+        with open_dict(cfg):
+            cfg.paths.root = str(Path.cwd())
+            cfg.paths.cache = args.cache or str(Path.cwd() / "data" / "cache")
+            cfg.paths.output = str(Path.cwd())
+        datamodule = build_datamodule(cfg)
+        shapes = datamodule.source()
+        out = preprocess(shapes, cfg.paths.cache, datamodule.settings,
+                         workers=args.workers or cfg.data.preprocess_workers,
+                         shard=(index, count), progress=not args.quiet)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise CLIError(f"config: {str(exc).splitlines()[0]}") from None
+    meta = read_meta(out)
+    if meta.get("status") != "complete":
+        print(f"{out}: work units of shard {index}/{count} done; run the remaining shards, "
+              "then once more without --shard to build the BPE and token shards")
+        return
+    print(f"{out}: {meta['counts']['train']} train / {meta['counts']['val']} val sequences, "
+          f"vocabulary {meta['vocab_size']}, longest {meta['longest_sequence']} tokens, "
+          f"{meta['dropped_too_long']} dropped as longer than data.max_tokens")
+
+
+def sample_settings(args, **overrides):
+    from armesh.generate.sampler import SampleSettings
+
+    return SampleSettings(**{"temperature": args.temperature, "top_k": args.top_k,
+                             "top_p": args.top_p, "max_tokens": args.max_tokens,
+                             "seed": args.seed, "batch_size": args.batch_size, **overrides})
+
+
+def cmd_generate(args):
+    from tqdm import tqdm
+
+    from armesh.generate.sampler import load_checkpoint, resolve_category, sample
+    from armesh.generate.writer import stop_counts, write_samples
+
+    ratios = parse_ratios(args.ratios)
+    model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
+    category, n_categories = resolve_category(args.category, info)
+    settings = sample_settings(args, max_vertices=args.max_vertices,
+                               min_vertices=args.min_vertices, stop_ratio=args.stop_ratio,
+                               expected_vertices=args.expected_vertices)
+    with tqdm(total=args.n, desc="samples", unit="shape", disable=args.quiet) as bar:
+        samples = sample(model, tokenizer, args.n, settings, category=category,
+                         n_categories=n_categories, device=args.device, progress=bar)
+    summary = write_samples(samples, args.output, ratios, pictures=not args.no_render,
+                            sampling_meta={"checkpoint": str(args.checkpoint), "seed": args.seed,
+                                           "category": args.category})
+    print(f"{len(samples)} samples -> {args.output} (stops: {stop_counts(summary)})")
+
+
+def cmd_evaluate(args):
+    from armesh.eval.report import write_report
+
+    lines = write_report(args.samples, args.reference, args.output,
+                         ratios=parse_ratios(args.ratios), points=args.points,
+                         fid=not args.no_fid)
+    print("\n".join(lines))
+
+
+# ------------------------------------------------------------------ parser
+def add_parsers(sub) -> None:
+    p = sub.add_parser("preprocess", help="build the token cache of a training config")
+    p.add_argument("--experiment", help="an experiment config (conf/experiment/NAME.yaml)")
+    p.add_argument("--shard", default="0/1", help="i/n: do only this part (job arrays)")
+    p.add_argument("--workers", type=int, help="processes (default: data.preprocess_workers)")
+    p.add_argument("--cache", help="cache root (default: ./data/cache)")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. data.penalties=[0,10,1]")
+    p.set_defaults(func=cmd_preprocess)
+
+    p = sub.add_parser("generate", help="sample shapes from a trained checkpoint")
+    p.add_argument("checkpoint", metavar="CKPT")
+    p.add_argument("-n", type=int, default=16)
+    p.add_argument("-o", "--output", required=True, metavar="DIR")
+    p.add_argument("--ratios", default="0.1,0.2,0.5,1.0",
+                   help="levels of detail written per sample (fractions of the splits)")
+    p.add_argument("--max-vertices", type=int, help="stop each shape at this vertex count")
+    p.add_argument("--min-vertices", type=int, default=0, help="no EOS before this vertex count")
+    p.add_argument("--stop-ratio", type=float,
+                   help="stop at this fraction of --expected-vertices (early stop at a LOD)")
+    p.add_argument("--expected-vertices", type=int, help="the full shapes' vertex count")
+    add_sampling_options(p, batch_size=16, max_tokens_help="token budget per shape")
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("evaluate", help="COV / MMD / 1-NNA (and FID / KID) of samples")
+    p.add_argument("samples", metavar="SAMPLES_DIR")
+    p.add_argument("--reference", required=True, metavar="DATA",
+                   help="a folder of meshes or PSC files, or a token cache (its val split)")
+    p.add_argument("--ratios", default="0.1,0.2,0.5,1.0")
+    p.add_argument("--points", type=int, default=2048)
+    p.add_argument("--no-fid", action="store_true")
+    p.add_argument("-o", "--output", help="where evaluation.md/json go (default: SAMPLES_DIR)")
+    p.set_defaults(func=cmd_evaluate)

@@ -1,0 +1,120 @@
+"""The evaluation report of `armesh evaluate`: samples at several ratios against
+reference shapes (COV / MMD / 1-NNA on Chamfer, FID / KID on renders), as Markdown and
+JSON beside links to each sample's level-of-detail viewer."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from armesh.geometry.io import MESH_SUFFIXES, atomic_write, load
+from armesh.geometry.psc import PSC, is_psc_path, psc_stem
+
+
+class ReportError(ValueError):
+    """Missing or empty sample or reference inputs."""
+
+
+def reference_complexes(path) -> list:
+    """Reference shapes: a folder of meshes / PSC files, or a token cache (val split)."""
+    path = Path(path)
+    if not path.exists():
+        raise ReportError(f"{path}: no such file or folder")
+    if (path / "meta.json").exists():  # a preprocessing cache: decode its val sequences
+        from armesh.data.datamodule import decoded_shapes
+
+        return decoded_shapes(path, "val")
+    files = sorted(p for p in path.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
+                   or p.name.endswith(".psc.jsonl"))
+    if not files:
+        raise ReportError(f"{path}: no meshes or PSC files")
+    return [PSC.load(f).lod() if is_psc_path(f) else load(f)[0] for f in files]
+
+
+def sample_files(folder) -> list[Path]:
+    files = sorted(Path(folder).glob("*.psc.jsonl"))
+    if not files:
+        raise ReportError(f"{folder}: no .psc.jsonl samples (run armesh generate first)")
+    return files
+
+
+def evaluate(pscs, references, ratios, *, points: int = 2048, fid: bool = True):
+    """One row per ratio: COV / MMD / 1-NNA, mean |V| / |F| / raw tokens, FID / KID when
+    the Inception network loads; and a note saying which image metrics ran."""
+    from armesh.eval.metrics import InceptionFeatures, fid_kid, mmd_cov_1nna, sample_point_clouds
+    from armesh.eval.render import render
+
+    ref_clouds = sample_point_clouds(references, n=points, seed=1)
+    features = InceptionFeatures() if fid else None
+    ref_images = None
+    if features is not None and features.available():
+        ref_images = np.concatenate([render(r, size=128, views="fid") for r in references])
+    rows = []
+    for r in ratios:
+        lods = [p.lod(ratio=r) for p in pscs]
+        row = {"ratio": r, **mmd_cov_1nna(sample_point_clouds(lods, n=points), ref_clouds),
+               "vertices": float(np.mean([c.n_vertices for c in lods])),
+               "triangles": float(np.mean([c.n_triangles for c in lods])),
+               "raw_tokens": float(np.mean([p.raw_tokens(p.n_splits_for(ratio=r))
+                                            for p in pscs]))}
+        if ref_images is not None:
+            images = np.concatenate([render(c, size=128, views="fid") for c in lods])
+            row.update(fid_kid(images, ref_images, features,
+                               kid_subset_size=min(len(images), len(ref_images), 1000)))
+        rows.append(row)
+    note = ("FID/KID skipped: " + (features.reason if features is not None else "--no-fid")
+            if ref_images is None else "FID/KID on 4 fixed views at 128 px (see armesh.eval.render)")
+    return rows, note
+
+
+def table_lines(rows, note: str, n_samples: int, n_references: int) -> list[str]:
+    lines = [f"# Evaluation of {n_samples} samples against {n_references} references", "",
+             note, "", "| % steps | COV % | MMD x1e3 | 1-NNA % | FID | KID x1e3 | |V| | |F| | "
+             "raw tokens |", "|---|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        fid = f"{row['fid']:.1f}" if "fid" in row else "-"
+        kid = f"{row['kid_mean'] * 1e3:.2f}" if "kid_mean" in row else "-"
+        lines.append(f"| {row['ratio'] * 100:g} | {row['cov_cd_pct']:.1f} | "
+                     f"{row['mmd_cd_x1e3']:.2f} | {row['1nna_cd_pct']:.1f} | {fid} | {kid} | "
+                     f"{row['vertices']:.0f} | {row['triangles']:.0f} | {row['raw_tokens']:.0f} |")
+    return lines
+
+
+def viewer_for(psc_file: Path, psc, out: Path) -> Path:
+    """The sample's viewer page beside it (from generate), else one written to `out`."""
+    from armesh.eval.viewer import write_viewer
+
+    name = psc_stem(psc_file) + ".html"
+    if (psc_file.parent / name).exists():
+        return psc_file.parent / name
+    out.mkdir(parents=True, exist_ok=True)
+    write_viewer(psc, out / name, title=psc_stem(psc_file))
+    return out / name
+
+
+def _relative(path: Path, start: Path) -> str:
+    return Path(os.path.relpath(path.resolve(), start.resolve())).as_posix()
+
+
+def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0),
+                 points: int = 2048, fid: bool = True) -> list[str]:
+    """Evaluate the samples in `samples_dir` against `reference`; writes
+    `evaluation.md` / `evaluation.json` into `out` (default: `samples_dir`) and returns
+    the Markdown lines."""
+    files = sample_files(samples_dir)
+    pscs = [PSC.load(f) for f in files]
+    references = reference_complexes(reference)
+    rows, note = evaluate(pscs, references, ratios, points=points, fid=fid)
+    lines = table_lines(rows, note, len(pscs), len(references))
+    out = Path(out or samples_dir)
+    viewers = [_relative(viewer_for(f, psc, out), out) for f, psc in zip(files, pscs)]
+    lines += ["", "Samples (level-of-detail viewers): "
+              + ", ".join(f"[{psc_stem(f)}]({v})" for f, v in zip(files, viewers))]
+    with atomic_write(out / "evaluation.md", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    with atomic_write(out / "evaluation.json", "w") as f:
+        json.dump({"rows": rows, "note": note, "viewers": viewers}, f, indent=1, default=float)
+    return lines

@@ -1,0 +1,375 @@
+"""Constrained autoregressive sampling: every output decodes to a valid complex.
+
+Per step, on the device and for the whole batch, the logits of entries whose kinds of
+base tokens cannot follow each sequence's state are masked out (`KindMask`, cached per
+state pattern), temperature, top-k and top-p are applied, and SHORTLIST independent
+draws are made per sequence. On the host each sequence takes the first draw whose whole
+base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
+the part the kind mask leaves to it). Independent draws until the first valid one are
+rejection sampling, an exact sample from the model's distribution restricted to the
+valid entries; in the rare case that all draws are invalid, a Gumbel-perturbed order over
+the entries whose first base token fits gives the same distribution exactly. No
+full-vocabulary grammar mask is paid for (`VocabularyTrie.mask` costs ~10 ms).
+
+A token is checked against the grammar before it enters the KV cache, and every base
+symbol is itself a vocabulary entry, so a valid continuation always exists and no
+committed token is ever a dead end (the paper's DFS backtracks where it checks only
+after sampling). A sequence that reaches its token budget inside a split is cut back to
+its last complete split, where every prefix is a valid level of detail.
+
+Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
+`on_level(row, replay)` sees every level of detail as it is built.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from armesh.tokens.grammar import Grammar
+from armesh.tokens.kindmask import NO_LIMIT, KindMask
+from armesh.geometry.psc import PSC
+from armesh.tokens.layout import BOS, CATEGORY0, EOS
+
+__all__ = ["SampleSettings", "Sample", "sample", "load_checkpoint", "resolve_category",
+           "token_budget"]
+
+SHORTLIST = 16  # draws per sequence and step before the exact fallback
+MAX_PATTERNS = 4096  # kind-mask patterns kept on the device (4096 x 16k vocab: 64 MB)
+
+
+@dataclass
+class SampleSettings:
+    temperature: float = 1.0
+    top_k: int | None = None
+    top_p: float | None = None
+    max_tokens: int | None = None  # model tokens per sequence, BOS included
+    max_vertices: int | None = None  # stop a shape once it has this many vertices
+    min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices
+    stop_ratio: float | None = None  # stop at this fraction of `expected_vertices`
+    expected_vertices: int | None = None  # e.g. the training shapes' mean vertex count
+    seed: int = 0
+    batch_size: int = 64
+
+    def __post_init__(self):
+        if self.temperature <= 0:
+            raise ValueError("temperature must be > 0")
+        if self.top_p is not None and not 0 < self.top_p <= 1:
+            raise ValueError("top_p must lie in (0, 1]")
+        if self.stop_ratio is not None:
+            if not self.expected_vertices or not 0 < self.stop_ratio <= 1:
+                raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")
+            by_ratio = max(1, round(self.stop_ratio * self.expected_vertices))
+            self.max_vertices = min(self.max_vertices or by_ratio, by_ratio)
+
+
+@dataclass
+class Sample:
+    ids: list  # model token ids, BOS ... EOS
+    psc: PSC
+    stop: str  # "eos", "vertices" or "budget"
+    category: int | None = None
+    info: dict = field(default_factory=dict)
+
+
+def load_checkpoint(path, device="cpu"):
+    """(model, tokenizer, data_info) from a training checkpoint."""
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.model.network import GPT, GPTConfig
+
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such checkpoint")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+        hparams = checkpoint["hyper_parameters"]
+        model = GPT(GPTConfig(**hparams["model"]))
+        state = {k[len("model."):]: v for k, v in checkpoint["state_dict"].items()
+                 if k.startswith("model.")}
+        model.load_state_dict(state)
+    except (KeyError, RuntimeError, EOFError, OSError) as exc:
+        raise ValueError(f"{path}: not an armesh checkpoint ({type(exc).__name__}: {exc})") from None
+    tokenizer_json = checkpoint.get("armesh_tokenizer_json")
+    if tokenizer_json is None:
+        tokenizer = BPETokenizer.load(hparams["tokenizer"])
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            file = Path(tmp) / "tokenizer.json"
+            file.write_text(tokenizer_json)
+            tokenizer = BPETokenizer.load(file)
+    return model.to(device).eval(), tokenizer, hparams.get("data_info") or {}
+
+
+def resolve_category(name: str | None, data_info: dict) -> tuple[int | None, int]:
+    """(category index or None, number of categories) for a category name of a checkpoint
+    (its `data_info`); no name: the first category of a conditional model."""
+    n_categories = int(data_info.get("n_categories", 0))
+    if name is None:
+        return (0 if n_categories else None), n_categories
+    names = list(data_info.get("categories", []))
+    if not n_categories or name not in names:
+        raise ValueError(f"--category {name!r}: the model knows "
+                         f"{names if n_categories else 'no categories (unconditional)'}")
+    return names.index(name), n_categories
+
+
+def token_budget(model, settings: SampleSettings) -> int:
+    """Model tokens per sequence, BOS included: settings.max_tokens within the context."""
+    return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+
+
+def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
+    """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
+    scores = logits.float()
+    if settings.temperature != 1.0:
+        scores = scores / settings.temperature
+    if settings.top_k:
+        kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
+        scores = scores.masked_fill(scores < kth, float("-inf"))
+    if settings.top_p is not None and settings.top_p < 1:
+        sorted_scores, order = torch.sort(scores, descending=True, dim=-1)
+        cumulative = torch.softmax(sorted_scores, dim=-1).cumsum(dim=-1)
+        drop = cumulative - torch.softmax(sorted_scores, dim=-1) >= settings.top_p
+        scores = scores.scatter(-1, order, sorted_scores.masked_fill(drop, float("-inf")))
+    return scores
+
+
+class _Row:
+    """One sequence being sampled: its grammar, its tokens, its last split boundary."""
+
+    def __init__(self, n_categories, category, tokenizer, min_vertices=0, prompt=(),
+                 pin_prompt=False):
+        self.grammar = Grammar(n_categories)
+        self.ids = [tokenizer.bos_id]
+        self.grammar.push(BOS)
+        if category is not None:
+            self.ids.append(tokenizer.category_id(category))
+            self.grammar.push(CATEGORY0 + category)
+        self.boundary = None  # (number of ids, grammar handle) at the last boundary
+        for i, token in enumerate(prompt):
+            run = _expansion(int(token), tokenizer)
+            if run is None or run == (EOS,) or not self.grammar.push_run(run):
+                raise ValueError(f"prompt token {i} (id {int(token)}) does not fit the grammar")
+            self.ids.append(int(token))
+        if prompt:
+            if not self.grammar.at_boundary:
+                raise ValueError("the prompt ends inside a split (it must end at a split "
+                                 "boundary)")
+            self.boundary = (len(self.ids), self.grammar.snapshot())
+            if pin_prompt:
+                self.grammar.pinned = self.grammar.n_vertices
+        self.stop = None
+        self.category = category
+        self.min_vertices = min_vertices  # EOS is held back until then
+
+
+def _expansion(token, tokenizer):
+    if token < tokenizer.n_bpe:
+        return tokenizer.expansions[token]
+    if token == tokenizer.eos_id:
+        return (EOS,)
+    return None  # BOS, PAD and category tokens never come mid-sequence
+
+
+@torch.inference_mode()
+def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings(),
+           category: int | None = None, n_categories: int = 0, device="cpu",
+           on_level=None, progress=None, timing: dict | None = None, prompt=None,
+           pin_prompt: bool = False) -> list[Sample]:
+    """Sample `n` shapes (in batches of settings.batch_size).
+
+    `prompt` (model ids after BOS [category], ending at a split boundary) starts every
+    sequence, e.g. a coarse mesh to refine; with `pin_prompt` its vertices are never
+    split at a midpoint, so they keep their positions.
+    `timing`, a dict, accumulates seconds in the model ("model_s") and in the sampler's
+    own work, grammar checks included ("grammar_s"), and the tokens made ("tokens")."""
+    if category is not None and not 0 <= category < n_categories:
+        raise ValueError(f"category {category} out of range (the model has {n_categories})")
+    prompt = [] if prompt is None else [int(t) for t in prompt]
+    budget = token_budget(model, settings)
+    if len(prompt) + 3 >= budget:
+        raise ValueError(f"the prompt has {len(prompt)} tokens: no room left in the "
+                         f"{budget}-token budget")
+    generator = torch.Generator(device=device).manual_seed(settings.seed)
+    masks = _MaskTable(tokenizer, device)  # shared by the batches: patterns recur
+    out = []
+    for start in range(0, n, settings.batch_size):
+        rows = [_Row(n_categories, category, tokenizer, settings.min_vertices, prompt,
+                     pin_prompt)
+                for _ in range(min(settings.batch_size, n - start))]
+        out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
+                             start, timing if timing is not None else {}, masks)
+        if progress is not None:
+            progress.update(len(rows))
+    return out
+
+
+def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset,
+                  timing, masks):
+    budget = token_budget(model, settings)
+    cache = model.new_cache(len(rows), budget, device=device)
+    prefix = torch.tensor([row.ids for row in rows], device=device)
+    starts = _first_tokens(tokenizer)
+    clock = time.perf_counter()
+    logits = model(prefix, kv_cache=cache)[:, -1]
+    while any(row.stop is None for row in rows):
+        _sync(device)
+        now = time.perf_counter()
+        timing["model_s"] = timing.get("model_s", 0.0) + now - clock
+        clock = now
+        # on the device: kind mask, filters, SHORTLIST draws per row for the whole batch;
+        # only the draws travel to the host
+        logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
+        scores = _filtered_scores(logits, settings)
+        draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
+                                  generator=generator).cpu().tolist()
+        step = []
+        for r, row in enumerate(rows):
+            if row.stop is not None:
+                step.append(tokenizer.pad_id)
+                continue
+            token = _first_valid(row, dict.fromkeys(draws[r]), tokenizer)
+            if token is None:  # a miss: exact Gumbel order over the entries that can fit
+                candidates = _starting_with(row.grammar.allowed(), tokenizer, starts)
+                noise = _gumbel(scores.shape[-1], generator, device)
+                token = _first_valid(row, _ordered(candidates, (scores[r] + noise).cpu()),
+                                     tokenizer)
+                if token is None:  # outside top-k / top-p: the unfiltered order
+                    fallback = (logits[r] / settings.temperature + noise).cpu()
+                    token = _first_valid(row, _ordered(candidates, fallback), tokenizer)
+            if token is None:
+                raise RuntimeError("no vocabulary entry fits the grammar "
+                                   "(the tokenizer's alphabet is incomplete)")
+            step.append(token)
+            _after_token(row, r + offset, tokenizer, settings, budget, on_level)
+        timing["tokens"] = timing.get("tokens", 0) + sum(t != tokenizer.pad_id for t in step)
+        if all(row.stop is not None for row in rows) or cache.length >= budget:
+            for row in rows:
+                if row.stop is None:
+                    _cut_to_boundary(row, tokenizer, "budget")
+            break
+        now = time.perf_counter()
+        timing["grammar_s"] = timing.get("grammar_s", 0.0) + now - clock
+        clock = now
+        logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
+    return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
+                   row.category) for row in rows]
+
+
+def _sync(device):
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+class _MaskTable:
+    """`KindMask` patterns -> rows of one device tensor, so a batch's masks are a gather."""
+
+    def __init__(self, tokenizer, device):
+        self.kinds = KindMask(tokenizer.expansions, tokenizer.vocab_size, tokenizer.eos_id)
+        self.index: dict = {}
+        self.table = torch.zeros((64, tokenizer.vocab_size), dtype=torch.bool, device=device)
+        self.vsid_min = torch.as_tensor(self.kinds.vsid_min, device=device)
+        self.first_byte = torch.as_tensor(self.kinds.first_byte, device=device)
+        self.device = device
+
+    def rows(self, rows) -> torch.Tensor:
+        """(B, V) masks; finished rows get an all-true row (their token is ignored)."""
+        if len(self.index) + len(rows) > MAX_PATTERNS:  # bounded memory: start over
+            self.index.clear()
+        ids, limits = [], []
+        for row in rows:
+            if row.stop is not None:
+                ids.append(self._id(None))
+                limits.append((NO_LIMIT, NO_LIMIT))
+                continue
+            grammar = row.grammar
+            ids.append(self._id(self.kinds.expected(grammar,
+                                                    grammar.n_vertices >= row.min_vertices)))
+            limits.append(self.kinds.vsid_limits(grammar))
+        limits = torch.tensor(limits, device=self.device)
+        return (self.table[torch.tensor(ids, device=self.device)]
+                & (self.vsid_min < limits[:, :1]) & (self.first_byte < limits[:, 1:]))
+
+    def _id(self, pattern):
+        found = self.index.get(pattern)
+        if found is None:
+            mask = (torch.ones(self.table.shape[1], dtype=torch.bool) if pattern is None
+                    else torch.from_numpy(self.kinds.mask(pattern)))
+            found = self.index[pattern] = len(self.index)
+            if found == len(self.table):  # doubling keeps the growth linear
+                self.table = torch.cat([self.table, torch.zeros_like(self.table)])
+            self.table[found] = mask.to(self.device)
+        return found
+
+
+def _first_tokens(tokenizer):
+    """Base token -> vocabulary entries whose expansion starts with it."""
+    starts = {}
+    for token, run in enumerate(tokenizer.expansions):
+        starts.setdefault(run[0], []).append(token)
+    starts[EOS] = [tokenizer.eos_id]
+    return {b: torch.tensor(ids) for b, ids in starts.items()}
+
+
+def _starting_with(allowed, tokenizer, starts):
+    parts = [starts[b] for b in allowed if b in starts]
+    return torch.cat(parts) if parts else torch.zeros(0, dtype=torch.long)
+
+
+def _ordered(candidates, scores):
+    """Candidates with a finite score, best first."""
+    values = scores[candidates]
+    keep = torch.isfinite(values)
+    candidates, values = candidates[keep], values[keep]
+    return candidates[torch.argsort(values, descending=True)].tolist()
+
+
+def _first_valid(row, order, tokenizer):
+    """Commit the first token of `order` whose expansion the grammar accepts."""
+    for token in order:
+        if token == tokenizer.eos_id and row.grammar.n_vertices < row.min_vertices:
+            continue
+        run = _expansion(token, tokenizer)
+        if run is not None and row.grammar.push_run(run):
+            row.ids.append(token)
+            return token
+    return None
+
+
+def _gumbel(n, generator, device):
+    uniform = torch.rand(n, generator=generator, device=device).clamp_(1e-12, 1 - 1e-12)
+    return -torch.log(-torch.log(uniform))
+
+
+def _after_token(row, index, tokenizer, settings, budget, on_level):
+    grammar = row.grammar
+    if grammar.done:
+        row.stop = "eos"
+        return
+    if grammar.at_boundary:
+        row.boundary = (len(row.ids), grammar.snapshot())
+        if on_level is not None:
+            on_level(index, grammar.replay)
+        if settings.max_vertices and grammar.n_vertices >= settings.max_vertices:
+            grammar.push(EOS)
+            row.ids.append(tokenizer.eos_id)
+            row.stop = "vertices"
+            return
+    if len(row.ids) >= budget - 1:  # room for EOS only
+        _cut_to_boundary(row, tokenizer, "budget")
+
+
+def _cut_to_boundary(row, tokenizer, reason):
+    """End a sequence at its last complete split (the root at least)."""
+    if row.boundary is None:
+        raise RuntimeError("token budget too small for the root position")
+    n_ids, handle = row.boundary
+    row.grammar.rollback(handle)
+    del row.ids[n_ids:]
+    row.grammar.push(EOS)
+    row.ids.append(tokenizer.eos_id)
+    row.stop = reason

@@ -1,0 +1,57 @@
+"""Write generated samples: per sample a PSC, an OBJ per ratio, a viewer page and
+pictures; for the batch a contact sheet, `samples.json` and an index page."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from armesh.eval.viewer import write_index, write_viewer
+from armesh.geometry.io import atomic_write, save
+
+STOPS = ("eos", "vertices", "budget")
+
+
+def write_samples(samples, out, ratios, *, sampling_meta: dict | None = None,
+                  pictures: bool = True) -> list[dict]:
+    """Write `samples` (from `armesh.generate.sampler.sample`) into `out`; returns one
+    summary row per sample (also saved as `samples.json`)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary, images = [], []
+    for i, s in enumerate(samples):
+        stem = out / f"sample_{i:03d}"
+        s.psc.meta["sampling"] = {**(sampling_meta or {}), "stop": s.stop}
+        s.psc.save(f"{stem}.psc.jsonl")
+        for r in ratios:
+            save(f"{stem}_r{round(r * 100):03d}.obj", s.psc.lod(ratio=r))
+        write_viewer(s.psc, f"{stem}.html", title=f"sample {i}")
+        summary.append({"sample": i, "stop": s.stop, "tokens": len(s.ids),
+                        "vertices": s.psc.n_vertices, "triangles": s.psc.lod().n_triangles,
+                        "viewer": f"{stem.name}.html"})
+        if pictures:
+            images.append(_write_pictures(s.psc, stem, ratios))
+    if images:
+        from armesh.eval.render import contact_sheet, save_png
+
+        save_png(out / "contact_sheet.png",
+                 contact_sheet(images, columns=min(8, len(images)),
+                               labels=[f"{d['sample']}: {d['vertices']} v" for d in summary]))
+    with atomic_write(out / "samples.json", "w") as f:
+        json.dump(summary, f, indent=1)
+    write_index(out / "index.html", [(f"sample {d['sample']}: {d['vertices']} vertices",
+                                      d["viewer"]) for d in summary], "armesh samples")
+    return summary
+
+
+def _write_pictures(psc, stem: Path, ratios):
+    from armesh.eval.render import lod_strip, render, save_png
+
+    image = render(psc.lod(), size=192)
+    save_png(f"{stem}.png", image)
+    save_png(f"{stem}_lods.png", lod_strip([psc.lod(ratio=r) for r in ratios], size=160))
+    return image
+
+
+def stop_counts(summary) -> str:
+    return ", ".join(f"{k} {sum(d['stop'] == k for d in summary)}" for k in STOPS)

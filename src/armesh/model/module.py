@@ -1,0 +1,97 @@
+"""The LightningModule: next-token cross-entropy over packed batches of BPE ids."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+
+from armesh.model.network import GPT, GPTConfig, maybe_compile
+
+__all__ = ["ARMeshLM", "warmup_cosine"]
+
+
+def warmup_cosine(step: int, warmup: int, total: int, min_ratio: float) -> float:
+    """Learning-rate factor: linear warm-up, then cosine decay to `min_ratio`."""
+    if step < warmup:
+        return (step + 1) / max(1, warmup)
+    progress = min(1.0, (step - warmup) / max(1, total - warmup))
+    return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
+
+
+class ARMeshLM(L.LightningModule):
+    def __init__(self, model: dict, lr: float = 1e-4, weight_decay: float = 0.1,
+                 betas=(0.9, 0.95), warmup_steps: int = 1000, total_steps: int = 100_000,
+                 min_lr_ratio: float = 0.1, grad_clip: float = 1.0, pretrained: str | None = None,
+                 tokenizer: str | None = None, data_info: dict | None = None):
+        super().__init__()
+        # everything needed to sample later travels in the checkpoint's hyperparameters
+        self.save_hyperparameters()
+        config = GPTConfig(**model)
+        self.model = GPT(config)
+        # kept outside the module tree so checkpoints hold the plain model's keys
+        self._compiled = [maybe_compile(self.model, config)]
+        if pretrained:
+            state = torch.load(pretrained, map_location="cpu", weights_only=False)["state_dict"]
+            missing, unexpected = self.load_state_dict(state, strict=False)
+            if unexpected or [m for m in missing if not m.startswith("model.")]:
+                raise ValueError(f"{pretrained}: checkpoint does not fit the model "
+                                 f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+        self._tick, self._tokens = None, 0
+
+    def on_save_checkpoint(self, checkpoint):
+        # the tokenizer travels inside the checkpoint, so sampling needs no cache folder
+        path = self.hparams.get("tokenizer")
+        if path:
+            from pathlib import Path
+
+            checkpoint["armesh_tokenizer_json"] = Path(path).read_text()
+
+    def forward(self, idx, doc_ids=None):
+        return self.model(idx, doc_ids=doc_ids)
+
+    def _step(self, batch):
+        logits = self._compiled[0](batch["idx"], doc_ids=batch["doc_ids"])
+        targets = batch["targets"]
+        loss = F.cross_entropy(logits.float().flatten(0, 1), targets.flatten(), ignore_index=-100)
+        mask = targets != -100
+        acc = ((logits.argmax(-1) == targets) & mask).sum() / mask.sum().clamp(min=1)
+        return loss, acc, int(mask.sum())
+
+    def training_step(self, batch, batch_idx):
+        loss, acc, n_tokens = self._step(batch)
+        self._tokens += n_tokens
+        now = time.perf_counter()
+        if self._tick is not None and now > self._tick:
+            self.log("train/tokens_per_s", self._tokens / (now - self._tick), prog_bar=True)
+        self._tick, self._tokens = now, 0
+        self.log("train/loss", loss, prog_bar=True)
+        self.log("train/acc", acc)
+        self.log("lr", self.optimizers().param_groups[0]["lr"])
+        return loss
+
+    def validation_step(self, batch, batch_idx):
+        loss, acc, n_tokens = self._step(batch)
+        self.log("val/loss", loss, prog_bar=True, batch_size=max(1, n_tokens), sync_dist=True)
+        self.log("val/acc", acc, batch_size=max(1, n_tokens), sync_dist=True)
+
+    def configure_gradient_clipping(self, optimizer, gradient_clip_val=None,
+                                    gradient_clip_algorithm=None):
+        self.clip_gradients(optimizer, gradient_clip_val=self.hparams.grad_clip,
+                            gradient_clip_algorithm="norm")
+
+    def configure_optimizers(self):
+        decay = [p for p in self.parameters() if p.requires_grad and p.dim() >= 2]
+        no_decay = [p for p in self.parameters() if p.requires_grad and p.dim() < 2]
+        optimizer = torch.optim.AdamW(
+            [{"params": decay, "weight_decay": self.hparams.weight_decay},
+             {"params": no_decay, "weight_decay": 0.0}],
+            lr=self.hparams.lr, betas=tuple(self.hparams.betas))
+        h = self.hparams
+        schedule = torch.optim.lr_scheduler.LambdaLR(
+            optimizer, lambda step: warmup_cosine(step, h.warmup_steps, h.total_steps,
+                                                  h.min_lr_ratio))
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
