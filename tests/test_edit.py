@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from armesh.geometry.complex import SimplicialComplex
 from armesh.apps.deform import (deform, displacements, skeleton_rotations, skeleton_weights,
-                           target_displacements)
+                                target_displacements)
 from armesh.apps.edit import edit_file
 from armesh.geometry.io import MeshError, clean_with_map, read_arrays
 from armesh.apps.skeleton import Skeleton, make_skeleton, save_skeleton, sidecar_path

@@ -47,7 +47,8 @@ def test_point_cloud_keeps_every_vertex(tmp_path):
 
 
 def test_merge_exact_and_tolerance(tmp_path):
-    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 0 0\nv 1 1 0\nv 1.0000001 1 0\nf 1 2 3\nf 4 5 3\nf 6 5 2\n"
+    text = ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 0 0\nv 1 1 0\nv 1.0000001 1 0\n"
+            "f 1 2 3\nf 4 5 3\nf 6 5 2\n")
     p = write(tmp_path, "m.obj", text)
     sc, report = load(p, normalize=False)
     assert report.merged_vertices == 1 and sc.n_vertices == 5
@@ -179,7 +180,8 @@ def test_shared_meshes_load(path):
     sc, _ = load(path)
     assert sc.n_triangles > 0
     assert np.isclose(np.ptp(sc.vertices, axis=0).max(), 1.0)
-    assert SimplicialComplex.from_simplices(sc.vertices, sc.edges, sc.triangles).n_edges == sc.n_edges
+    rebuilt = SimplicialComplex.from_simplices(sc.vertices, sc.edges, sc.triangles)
+    assert rebuilt.n_edges == sc.n_edges
 
 
 def test_glb_through_trimesh(tmp_path, two_triangles):

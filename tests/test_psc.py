@@ -5,7 +5,7 @@ import pytest
 
 from armesh.geometry.gslim import encode
 from armesh.geometry.psc import (E0, E1, E2, E3, F0, F1, F2, PSC, PSCError, Replay, Split, V0, V1,
-                        check_labels)
+                                 check_labels)
 
 
 def test_labels_rules():
@@ -110,7 +110,8 @@ def _good_lines(tmp_path, sc):
 @pytest.mark.parametrize("mutate,needle", [
     (lambda L: L[:-1], "promises"),  # truncated
     (lambda L: L[:2] + [L[2][: len(L[2]) // 2]] + L[3:], "not JSON"),
-    (lambda L: [L[0]] + [json.dumps({**json.loads(L[1]), "vsid": 5})] + L[2:], "vsid 5 out of range"),
+    (lambda L: [L[0]] + [json.dumps({**json.loads(L[1]), "vsid": 5})] + L[2:],
+     "vsid 5 out of range"),
     (lambda L: L[:2] + [json.dumps({**(r := json.loads(L[2])), "topo": r["topo"] + [2]})]
      + L[3:], "labels but the star"),
     (lambda L: ['{"format": "other"}'] + L[1:], "not an armesh-psc file"),

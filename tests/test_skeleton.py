@@ -9,7 +9,7 @@ from armesh.geometry.examples import chair
 from armesh.geometry.gslim import encode, encode_with_ids
 from armesh.geometry.io import MeshError, clean_with_map, load, read_arrays
 from armesh.apps.skeleton import (ancestors, load_skeleton, make_skeleton, save_skeleton,
-                             sidecar_path)
+                                  sidecar_path)
 
 from conftest import SUZANNE, write_moved
 

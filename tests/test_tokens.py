@@ -4,7 +4,8 @@ import pytest
 from armesh.geometry.gslim import GSlim, encode, simplify_to
 from armesh.geometry.io import load
 from armesh.geometry.psc import PSC, Split, V0
-from armesh.tokens.layout import BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, PAD, TokenError, VLABEL0, encode_psc, fp16_bytes, fp16_from_bytes
+from armesh.tokens.layout import (BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, PAD,
+                                  TokenError, VLABEL0, encode_psc, fp16_bytes, fp16_from_bytes)
 from armesh.tokens.decode import decode_tokens, iter_decode
 
 from conftest import ALL_MESHES, SHARED_MESHES, assert_valid, mesh_id
@@ -95,8 +96,10 @@ def small_tokens():
     (lambda t, s: t[:s[5][1] - 3], "truncated"),
     (lambda t, s: t[:-1], "without EOS"),
     (lambda t, s: np.concatenate([t[:s[4][0] + 8], [999], t[s[4][0] + 9:]]), "unknown token"),
-    (lambda t, s: np.concatenate([t[:s[4][0] + 2], [FP16_0 + 0x7C], t[s[4][0] + 3:]]), "inf or NaN"),
-    (lambda t, s: np.concatenate([t[:s[6][1] - 1], [ELABEL0], t[s[6][1]:]]), "expected midpoint flag"),
+    (lambda t, s: np.concatenate([t[:s[4][0] + 2], [FP16_0 + 0x7C], t[s[4][0] + 3:]]),
+     "inf or NaN"),
+    (lambda t, s: np.concatenate([t[:s[6][1] - 1], [ELABEL0], t[s[6][1]:]]),
+     "expected midpoint flag"),
     (lambda t, s: np.concatenate([t[:s[4][0] + 8], [EOS], t[s[4][0] + 9:]]), "EOS inside a split"),
 ])
 def test_corrupt_streams_name_position_and_rule(change, needle):

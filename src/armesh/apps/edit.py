@@ -23,7 +23,8 @@ import numpy as np
 
 from armesh.geometry.complex import SimplicialComplex
 from armesh.apps.deform import ITERATIONS, SMOOTHING, displacements
-from armesh.geometry.io import MeshError, atomic_write, check_arrays, clean_with_map, read_arrays, save
+from armesh.geometry.io import (MeshError, atomic_write, check_arrays, clean_with_map,
+                                read_arrays, save)
 from armesh.apps.skeleton import Skeleton, file_sha256, load_skeleton
 
 __all__ = ["edit_file"]

@@ -90,8 +90,8 @@ def refine_file(coarse_path, model, tokenizer, out, n: int, settings: SampleSett
     m = prompt.n_vertices
     if ratio is not None and ratio <= 1:
         raise RefineError(f"--ratio must be > 1 (a multiple of the input's {m} vertices)")
-    settings = replace(settings, min_vertices=m + 1,
-                       max_vertices=round(ratio * m) if ratio is not None else settings.max_vertices)
+    target = round(ratio * m) if ratio is not None else settings.max_vertices
+    settings = replace(settings, min_vertices=m + 1, max_vertices=target)
     budget = token_budget(model, settings)
     if len(prompt.ids) + 3 >= budget:
         raise RefineError(f"{coarse_path}: its {m} vertices take {len(prompt.ids)} tokens, the "

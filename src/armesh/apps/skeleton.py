@@ -32,8 +32,8 @@ import numpy as np
 
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.gslim import GSlimSettings, encode_with_ids
-from armesh.geometry.io import (MeshError, atomic_write, check_arrays, clean_with_map, normalize_unit_cube,
-                 read_arrays, save)
+from armesh.geometry.io import (MeshError, atomic_write, check_arrays, clean_with_map,
+                                normalize_unit_cube, read_arrays, save)
 from armesh.geometry.psc import PSC
 
 __all__ = ["SIDECAR_FORMAT", "SIDECAR_VERSION", "Skeleton", "ancestors", "file_sha256",

@@ -37,7 +37,8 @@ def add_gslim_options(p) -> None:
 def add_target(p) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--vertices", type=int, help="vertex count of the output")
-    g.add_argument("--ratio", type=float, help="fraction of the splits (lod) or vertices (simplify)")
+    g.add_argument("--ratio", type=float,
+                   help="fraction of the splits (lod) or vertices (simplify)")
 
 
 def check_target(args) -> None:

@@ -33,7 +33,8 @@ def cmd_simplify(args):
 
     check_target(args)
     sc, _ = load_mesh(args.mesh, args)
-    target = args.vertices if args.vertices is not None else max(1, round(args.ratio * sc.n_vertices))
+    target = (args.vertices if args.vertices is not None
+              else max(1, round(args.ratio * sc.n_vertices)))
     if not 1 <= target <= sc.n_vertices:
         raise CLIError(f"--vertices must lie in [1, {sc.n_vertices}], got {target}")
     out = simplify_to(sc, target, gslim_settings(args), progress=not args.quiet)

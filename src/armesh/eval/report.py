@@ -65,8 +65,10 @@ def evaluate(pscs, references, ratios, *, points: int = 2048, fid: bool = True):
             row.update(fid_kid(images, ref_images, features,
                                kid_subset_size=min(len(images), len(ref_images), 1000)))
         rows.append(row)
-    note = ("FID/KID skipped: " + (features.reason if features is not None else "--no-fid")
-            if ref_images is None else "FID/KID on 4 fixed views at 128 px (see armesh.eval.render)")
+    if ref_images is None:
+        note = "FID/KID skipped: " + (features.reason if features is not None else "--no-fid")
+    else:
+        note = "FID/KID on 4 fixed views at 128 px (see armesh.eval.render)"
     return rows, note
 
 
