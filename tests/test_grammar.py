@@ -10,9 +10,9 @@ from armesh.tokens.decode import decode_tokens
 from conftest import SHARED_MESHES, assert_valid
 
 
-def random_walk(rng, n_splits, n_categories=0):
+def random_walk(rng, n_splits, n_categories=0, bound=None):
     """Uniform over allowed tokens; EOS only once n_splits splits are done."""
-    grammar = Grammar(n_categories)
+    grammar = Grammar(n_categories, bound=bound)
     tokens, boundaries = [], []
     while not grammar.done:
         allowed = grammar.allowed()
@@ -67,7 +67,8 @@ def test_rollback_restores_state_exactly():
         if i % 37 == 0:
             marks[i] = (grammar.snapshot(), grammar.allowed(), len(grammar.splits),
                         None if grammar.replay is None else
-                        (list(map(list, grammar.replay.edges)), list(map(list, grammar.replay.triangles)),
+                        (list(map(list, grammar.replay.edges)),
+                         list(map(list, grammar.replay.triangles)),
                          [list(p) for p in grammar.replay.positions]))
         grammar.push(token)
     for i in sorted(marks, reverse=True):
@@ -193,3 +194,77 @@ def test_kind_mask_vsid_limits_are_exact_for_vsid_entries():
                     assert fits[vocab_id] == grammar.push_run(run), (n_splits, run)
                     grammar.rollback(handle)
             grammar.push(grammar.allowed()[-2])  # the largest high byte
+
+
+# ------------------------------------------------------------ coordinate bound
+def test_bounded_random_walks_stay_inside():
+    rng = np.random.default_rng(99)
+    for _ in range(200):
+        tokens, _, grammar = random_walk(rng, int(rng.integers(1, 30)), bound=0.25)
+        for state in decode_tokens(tokens).iter_lods():
+            assert np.abs(np.asarray(state.positions)).max() <= 0.25
+
+
+def test_bounded_allowed_matches_accepts():
+    rng = np.random.default_rng(5)
+    grammar = Grammar(n_categories=1, bound=0.5)
+    while len(grammar.splits) < 10:
+        allowed = set(grammar.allowed())
+        assert allowed == {t for t in range(grammar.vocab_size) if grammar.accepts(t)}
+        options = sorted(allowed - {EOS})
+        grammar.push(options[int(rng.integers(len(options)))])
+
+
+def bounded_sequences():
+    """Real sequences: the shared meshes and augmented procedural furniture."""
+    from armesh.data.preprocess import augment
+    from armesh.data.procedural import generate
+
+    rng = np.random.default_rng(0)
+    for path in SHARED_MESHES.glob("*.obj"):
+        if path.stem != "stanford-bunny":
+            yield path.stem, simplify_to(load(path)[0], 150)
+    for category in ("chair", "table", "bench", "lamp"):
+        for seed in range(3):
+            sc = generate(category, seed)
+            yield f"{category}{seed}", sc
+            yield f"{category}{seed}+aug", augment(sc, rng)
+
+
+def test_bound_rules_out_no_real_sequence():
+    """With the training data's bound, every real sequence still decodes, all of it."""
+    from armesh.data.preprocess import coordinate_bound
+
+    bound = coordinate_bound(n_augment=1)
+    for name, sc in bounded_sequences():
+        tokens, _ = encode_psc(encode(sc))
+        grammar = Grammar(bound=bound)
+        for token in tokens.tolist():
+            grammar.push(token)  # a TokenError names the position and the bound
+        assert grammar.done, name
+
+
+def test_bound_rejects_a_far_offset_and_a_far_midpoint():
+    sc = simplify_to(load(SHARED_MESHES / "suzanne.obj")[0], 30)
+    tokens, segments = encode_psc(encode(sc))
+    start = segments[3][0]  # the third split: vsid (2), then offset bytes
+    far = tokens.copy()
+    far[start + 2] = 256 + 0x70  # high byte of x: exponent 28 -> |dx| >= 8192
+    decode_tokens(far[:segments[3][1]].tolist() + [EOS])  # fine without a bound
+    grammar = Grammar(bound=0.6)
+    for token in far[:start + 2].tolist():
+        grammar.push(token)
+    with pytest.raises(TokenError, match="outside the bound"):
+        grammar.push(int(far[start + 2]))
+    # root x = 0.2, offset x = -0.15: the new vertex lands at 0.05 either way, but a
+    # midpoint split moves the root to 0.35, inside 0.4 and outside 0.3
+    from armesh.tokens.layout import FP16_0, MID0, VLABEL0, fp16_bytes
+
+    offset = (FP16_0 + fp16_bytes([[-0.15, 0.0, 0.0]])[0]).tolist()
+    for bound, ok in ((0.4, True), (0.3, False)):
+        grammar = Grammar(bound=bound)
+        for token in [BOS] + (FP16_0 + fp16_bytes([[0.2, 0.0, 0.0]])[0]).tolist():
+            grammar.push(token)
+        for token in [0, 0] + offset + [VLABEL0 + 1]:
+            grammar.push(token)
+        assert grammar.accepts(MID0 + 1) == ok and grammar.accepts(MID0)

@@ -76,13 +76,24 @@ def cache_dir(root, settings: PreprocessSettings) -> Path:
     return Path(root) / settings.key()
 
 
+AUGMENT_SHIFT = 0.02  # the largest per-axis shift of an augmented copy
+FP16_MARGIN = 1e-3  # above the fp16 decoding error of any vertex (2.6e-4 measured)
+
+
+def coordinate_bound(n_augment: int) -> float:
+    """The largest |coordinate| of a training shape, decoded: the unit cube's 0.5, plus
+    the augmentation shift when copies are made, plus a margin for fp16 rounding.
+    Samplers give it to the grammar so no generated vertex can fly off."""
+    return 0.5 + (AUGMENT_SHIFT if n_augment > 0 else 0.0) + FP16_MARGIN
+
+
 def augment(sc, rng):
     """MeshGPT's recipe: per-axis scale in [0.75, 1.25], back to the unit cube, a small shift."""
     from armesh.geometry.complex import SimplicialComplex
     from armesh.geometry.io import normalize_unit_cube
 
     v = normalize_unit_cube(sc.vertices * rng.uniform(0.75, 1.25, size=3))[0]
-    v = v + rng.uniform(-0.02, 0.02, size=3)
+    v = v + rng.uniform(-AUGMENT_SHIFT, AUGMENT_SHIFT, size=3)
     return SimplicialComplex(v, sc.edges, sc.triangles)
 
 

@@ -11,7 +11,12 @@ complex decoded so far (a `Replay`), so every constraint is exact:
   so a valid choice always exists);
 - EOS only at a split boundary, PAD only after EOS;
 - optionally, vertices below `pinned` are only split without the midpoint flag, so they
-  keep their positions (refining a user's coarse mesh leaves its vertices in place).
+  keep their positions (refining a user's coarse mesh leaves its vertices in place);
+- optionally, a coordinate bound b: a root or offset byte is allowed only if its
+  coordinate can still land in [-b, b], and the midpoint flag only if the split vertex,
+  moved by -offset, stays inside too. Samplers turn it on (one wild fp16 exponent would
+  otherwise put a vertex at 1e4 and squeeze the rest of the shape to a dot); decoding
+  files leaves it off, so meshes encoded with `--no-normalize` still decode.
 
 Every sequence it accepts decodes to a valid simplicial complex, and every prefix that
 ends at a split boundary is a valid level of detail. `snapshot()` / `rollback()` are
@@ -30,8 +35,9 @@ from __future__ import annotations
 import numpy as np
 
 from armesh.geometry.psc import FORBIDDEN_EDGE_LABELS, Replay, Split, V0, V1, E0, E3, F0
-from armesh.tokens.layout import (BOS, BYTE0, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, FP16_HIGH_VALID,
-                     MAX_VERTICES, MID0, PAD, TokenError, VLABEL0, fp16_from_bytes)
+from armesh.tokens.layout import (BOS, BYTE0, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0,
+                                  FP16_HIGH_VALID, MAX_VERTICES, MID0, PAD, TokenError, VLABEL0,
+                                  fp16_from_bytes)
 
 __all__ = ["Grammar", "VocabularyTrie", "PHASE_NAMES", "FORBIDDEN_EDGE_LABELS"]
 
@@ -42,14 +48,22 @@ PHASE_NAMES = ["BOS", "category", "root offset byte", "vsid high byte", "vsid lo
                "midpoint flag", "end"]
 
 _HIGH_BYTES = [FP16_0 + b for b in range(256) if FP16_HIGH_VALID[b]]
+# every fp16 value as float64, by [high byte, low byte] (rows of inf/NaN high bytes hold
+# inf/NaN, which no bound admits)
+FP16_VALUES = np.arange(65536, dtype=np.uint16).view(np.float16).astype(np.float64)
+FP16_VALUES = FP16_VALUES.reshape(256, 256)
 _ALL_BYTES = list(range(FP16_0, FP16_0 + 256))
 
 
 class Grammar:
     """Incremental state over base tokens; see the module docstring."""
 
-    def __init__(self, n_categories: int = 0, max_vertices: int = MAX_VERTICES):
+    def __init__(self, n_categories: int = 0, max_vertices: int = MAX_VERTICES,
+                 bound: float | None = None):
+        if bound is not None and not bound > 0:
+            raise ValueError(f"the coordinate bound must be > 0, got {bound}")
         self.n_categories = n_categories
+        self.bound = bound  # |coordinate| <= bound for every decoded vertex, or None
         self.vocab_size = CATEGORY0 + n_categories
         self.max_vertices = max_vertices
         self.pinned = 0  # vertices below this id keep their position (no midpoint split)
@@ -117,6 +131,8 @@ class Grammar:
         if phase == CATEGORY:
             return list(range(CATEGORY0, CATEGORY0 + self.n_categories))
         if phase in (ROOT, OFFSET):
+            if self.bound is not None:
+                return (FP16_0 + np.flatnonzero(self._bytes_in_bound())).tolist()
             return _HIGH_BYTES if self.k < 3 else _ALL_BYTES
         if phase == VSID_HI:
             n = self.replay.n_vertices
@@ -134,7 +150,7 @@ class Grammar:
             forbidden = self.forbidden_edge_labels(self.k)
             return [ELABEL0 + lab - E0 for lab in range(E0, E3 + 1) if lab not in forbidden]
         if phase == MID:
-            return [MID0] if self.vsid < self.pinned else [MID0, MID0 + 1]
+            return [MID0, MID0 + 1] if self._midpoint_ok() is None else [MID0]
         return [PAD]
 
     def allowed_mask(self) -> np.ndarray:
@@ -151,6 +167,29 @@ class Grammar:
     def n_edge_labels(self) -> int:
         """Edge labels of the current split decoded so far."""
         return len(self._edge_labels)
+
+    def _bytes_in_bound(self, byte: int | None = None):
+        """Whether fp16 byte `byte` (all 256 when None) can keep the current coordinate
+        within the bound: a high byte if some low byte then lands inside, a low byte if
+        the value it completes does. The sum is the one `Replay` computes."""
+        base = 0.0 if self.phase == ROOT else self.replay.positions[self.vsid][self.k % 3]
+        values = (FP16_VALUES if self.k < 3 else FP16_VALUES[self._bytes[self.k - 3]])
+        if byte is not None:
+            values = values[byte]
+        with np.errstate(invalid="ignore"):
+            inside = np.abs(base + values) <= self.bound
+        return inside.any(axis=-1) if self.k < 3 else inside
+
+    def _midpoint_ok(self) -> str | None:
+        """Why the midpoint flag may not come now, or None."""
+        if self.vsid < self.pinned:
+            return f"vertex {self.vsid} is pinned: it may only split without the midpoint flag"
+        if self.bound is not None:
+            ps, d = self.replay.positions[self.vsid], fp16_from_bytes(self._bytes).tolist()
+            if any(abs(ps[i] - d[i]) > self.bound for i in range(3)):
+                return (f"a midpoint split would move vertex {self.vsid} outside the bound "
+                        f"[-{self.bound:g}, {self.bound:g}]")
+        return None
 
     def forbidden_edge_labels(self, j: int) -> set:
         forbidden = {E3} if self.vlabel == V0 else set()
@@ -172,6 +211,9 @@ class Grammar:
                 return f"expected an fp16 byte (ids {FP16_0}-{FP16_0 + 255})"
             if self.k < 3 and not FP16_HIGH_VALID[b]:
                 return f"fp16 high byte {b:#04x} encodes inf or NaN"
+            if self.bound is not None and not self._bytes_in_bound(b):
+                return (f"fp16 byte {b:#04x} puts coordinate {'xyz'[self.k % 3]} outside "
+                        f"the bound [-{self.bound:g}, {self.bound:g}]")
             return None
         if phase == VSID_HI:
             if token == EOS:
@@ -185,7 +227,8 @@ class Grammar:
         if phase == VSID_LO:
             vsid = (self.vsid << 8) | (token - BYTE0)
             if not 0 <= token - BYTE0 <= 0xFF or vsid >= self.replay.n_vertices:
-                return f"vsid {vsid} out of range: the complex has {self.replay.n_vertices} vertices"
+                return (f"vsid {vsid} out of range: the complex has "
+                        f"{self.replay.n_vertices} vertices")
             return None
         if phase == EDGE:
             lab = token - ELABEL0 + E0
@@ -202,7 +245,7 @@ class Grammar:
         if token in self.allowed():
             return None
         if phase == MID and token == MID0 + 1:
-            return f"vertex {self.vsid} is pinned: it may only split without the midpoint flag"
+            return self._midpoint_ok()
         expected = PHASE_NAMES[phase]
         if phase == TRI:
             expected += f" {self.k + 1} of {len(self.star[1])}"
