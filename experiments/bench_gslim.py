@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 
-from _shared import MESHES, ROOT, import_libpsc, libpsc_input, load_mesh, machine
+from _shared import MESHES, ROOT, load_mesh, machine
 
 
 def worker(method: str, name: str) -> dict:
@@ -37,6 +37,8 @@ def worker(method: str, name: str) -> dict:
         out.update(seconds=t3 - t0, setup=t1 - t0, loop=t2 - t1, to_psc=t3 - t2,
                    tokens_per_vertex=psc.raw_tokens_per_vertex(), splits=len(psc.splits))
     elif method == "libpsc":
+        from armesh.geometry.libpsc import import_libpsc, libpsc_input
+
         libpsc = import_libpsc()
         args = libpsc_input(sc)
         t0 = time.perf_counter()
@@ -88,14 +90,16 @@ def main():
         "# GSlim benchmark: armesh vs libpsc (full encode to one vertex) and QSlim (to 1%)",
         "",
         f"Command: `python experiments/bench_gslim.py` on {machine()}.",
-        "armesh times are setup (quadrics, Delaunay) + heap loop + PSC build; peak = process max RSS.",
+        "armesh times are setup (quadrics, Delaunay) + heap loop + PSC build; "
+        "peak = process max RSS.",
         "",
-        "| mesh | vertices | armesh s | splits/s | peak MB | libpsc s | libpsc peak MB | speed-up | "
-        "tokens/vertex armesh | tokens/vertex libpsc | QSlim 1% s |",
+        "| mesh | vertices | armesh s | splits/s | peak MB | libpsc s | libpsc peak MB | "
+        "speed-up | tokens/vertex armesh | tokens/vertex libpsc | QSlim 1% s |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, ours, ref, qslim in rows:
-        speedup = (ref["seconds"] / ours["seconds"]) if "seconds" in ref and "seconds" in ours else None
+        timed = "seconds" in ref and "seconds" in ours
+        speedup = ref["seconds"] / ours["seconds"] if timed else None
         lines.append("| " + " | ".join([
             name, str(ours.get("vertices", "-")), fmt(ours.get("seconds")),
             fmt(ours["splits"] / ours["seconds"], ".0f") if "seconds" in ours else "-",

@@ -31,8 +31,8 @@ from armesh.geometry.io import clean, read_arrays, save
 from armesh.eval.render import contact_sheet, normalization, render, save_png
 from armesh.apps.skeleton import load_skeleton, make_skeleton, save_skeleton
 
-ROOT = Path(__file__).resolve().parents[1]
-MESH_DIR = ROOT.parent / "shared" / "meshes"
+from _shared import MESH_DIR
+
 RESULTS = Path(__file__).resolve().parent / "results"
 VIEW, SIDE_VIEW = (15, -70), (10, 10)
 

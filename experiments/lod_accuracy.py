@@ -17,8 +17,10 @@ import argparse
 
 import numpy as np
 
-from _shared import (MESHES, ROOT, chamfer_hausdorff, import_libpsc, libpsc_input,
-                     load_mesh, machine, sample_surface)
+from armesh.eval.surface import sample_surface
+from armesh.geometry.libpsc import import_libpsc, libpsc_input
+
+from _shared import MESHES, ROOT, chamfer_hausdorff, load_mesh, machine
 
 FRACTIONS = (0.01, 0.02, 0.05, 0.10, 0.20, 0.50)
 N_POINTS = 100_000

@@ -22,7 +22,9 @@ import time
 
 import numpy as np
 
-from _shared import MESHES, ROOT, chamfer_hausdorff, load_mesh, machine, sample_surface
+from armesh.eval.surface import sample_surface
+
+from _shared import MESHES, ROOT, chamfer_hausdorff, load_mesh, machine
 
 RESULTS = ROOT / "experiments" / "results"
 FRACTIONS = (0.1, 0.2, 0.5)

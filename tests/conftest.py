@@ -1,13 +1,13 @@
-import ctypes
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from armesh.geometry.complex import SimplicialComplex, triangle_edges
+from armesh.geometry.libpsc import import_libpsc
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_MESHES = ROOT.parent / "shared" / "meshes"
+SHARED_MESHES = ROOT / "data" / "meshes"
 ALL_MESHES = sorted(SHARED_MESHES.glob("*.obj"))
 SMALL_MESHES = [p for p in ALL_MESHES if p.stem != "stanford-bunny"]
 
@@ -34,13 +34,11 @@ def mixed_complex():
 
 
 def load_libpsc():
-    """Import libpsc (needs the system libgomp loaded globally first), or skip."""
+    """The libpsc module, or skip the test where it cannot be loaded."""
     try:
-        ctypes.CDLL("libgomp.so.1", mode=ctypes.RTLD_GLOBAL)
-        import libpsc
+        return import_libpsc()
     except (OSError, ImportError) as exc:
         pytest.skip(f"libpsc unavailable: {exc}")
-    return libpsc
 
 
 def jittered(sc, std=1e-5, seed=42):

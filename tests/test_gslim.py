@@ -10,7 +10,7 @@ from armesh.geometry.gslim import (GSlim, GSlimSettings, candidate_pairs, edge_p
                           encode, encode_with_ids, simplify_to, vertex_quadrics)
 from armesh.geometry.io import load
 
-from conftest import ALL_MESHES, ROOT, mesh_id
+from conftest import ALL_MESHES, SHARED_MESHES, mesh_id
 
 
 def quadric_value(q, x):
@@ -106,10 +106,11 @@ def _encode_bytes(path, tmp):
 
 
 def test_deterministic_in_process_and_across_hash_seeds(tmp_path):
-    path = ROOT.parent / "shared" / "meshes" / "teapot.obj"  # several components
+    path = SHARED_MESHES / "teapot.obj"  # several components
     first = _encode_bytes(path, tmp_path)
     assert first == _encode_bytes(path, tmp_path)
-    code = ("import sys; from armesh.geometry.io import load; from armesh.geometry.gslim import encode;"
+    code = ("import sys; from armesh.geometry.io import load; "
+            "from armesh.geometry.gslim import encode;"
             "encode(load(sys.argv[1])[0]).save(sys.argv[2])")
     out = tmp_path / "b.psc.jsonl"
     subprocess.run([sys.executable, "-c", code, str(path), str(out)], check=True,
@@ -143,7 +144,7 @@ def test_isolated_points_and_edges(mixed_complex):
 
 
 def test_penalties_change_the_sequence():
-    sc, _ = load(ROOT.parent / "shared" / "meshes" / "suzanne.obj")
+    sc, _ = load(SHARED_MESHES / "suzanne.obj")
     a = encode(sc, GSlimSettings(penalties=(0, 1, 1))).splits
     b = encode(sc, GSlimSettings(penalties=(0, 100, 1))).splits
     assert a != b
@@ -168,7 +169,7 @@ def test_boundary_penalty_preserves_boundary():
 
 def test_flip_postponement_counts():
     """The flip test postpones, it never blocks: every run still ends at one vertex."""
-    sc, _ = load(ROOT.parent / "shared" / "meshes" / "woody.obj")
+    sc, _ = load(SHARED_MESHES / "woody.obj")
     strict = GSlim(sc, GSlimSettings(flip_min_cos=0.99))
     strict.run(1)
     assert strict.n_alive == 1

@@ -11,7 +11,7 @@ import pytest
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.gslim import GSlimSettings, edge_penalty_weights, encode, simplify_to
 from armesh.geometry.io import load
-from armesh.geometry.psc import _LIBPSC_LABEL
+from armesh.geometry.psc import LIBPSC_LABELS
 
 from conftest import SHARED_MESHES, jittered, load_libpsc
 
@@ -27,7 +27,7 @@ def libpsc_splits(libpsc, sc, settings):
                            settings.topology_penalty)
     ops, _ = reference.simplify()
     return [(o["vsid"], o["position_bit"] == 0, tuple(o["delta_p"]),
-             tuple(_LIBPSC_LABEL[o["code"][k:k + 2]] for k in range(0, len(o["code"]), 2)))
+             tuple(LIBPSC_LABELS[o["code"][k:k + 2]] for k in range(0, len(o["code"]), 2)))
             for o in ops]
 
 

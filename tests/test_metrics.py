@@ -15,6 +15,7 @@ from armesh.eval.metrics import (
     mmd_cov_1nna,
     sample_points,
 )
+from armesh.eval.surface import sample_surface
 
 
 def chamfer_loop(x, y):
@@ -88,6 +89,14 @@ def test_sample_points_points_only_and_wires_ignored_with_triangles():
     assert p2.max() <= 1 + 1e-6
     with pytest.raises(ValueError):
         sample_points(SimplicialComplex.from_simplices(np.zeros((0, 3))))
+
+
+def test_sample_points_are_the_surface_samples_normalized():
+    v = [[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]]
+    sc = SimplicialComplex.from_simplices(v, triangles=[[0, 1, 2], [0, 2, 3]])
+    raw = sample_surface(sc.vertices, sc.edges, sc.triangles, n=300, seed=5)
+    assert raw.dtype == np.float64
+    assert np.array_equal(raw.astype(np.float32), sample_points(sc, n=300, seed=5, normalize=False))
 
 
 # ------------------------------------------------------------------ Chamfer

@@ -6,6 +6,7 @@ import pytest
 from armesh.geometry.complex import SimplicialComplex
 from armesh.data.procedural import CATEGORIES, MAX_TRIANGLES, generate, generate_set
 from armesh.geometry.gslim import GSlim
+from armesh.geometry.primitives import box, union_of_parts
 
 N_SEEDS = 50
 
@@ -120,6 +121,14 @@ def test_parts_share_corners_somewhere(shapes):
     """Coincident corners are merged: some shapes have fewer vertices than their parts'
     corners would give, visible as non-manifold edges or joined components."""
     assert any(len(sc.nonmanifold_edges()) > 0 for scs in shapes.values() for sc in scs)
+
+
+def test_box_spans_its_corners_and_touching_boxes_share_them():
+    v, t = box((0, 1, 2), (1, 3, 5))
+    assert v.shape == (8, 3) and t.shape == (12, 3)
+    assert np.array_equal(v.min(axis=0), [0, 1, 2]) and np.array_equal(v.max(axis=0), [1, 3, 5])
+    stacked = union_of_parts([box((0, 0, 0), (1, 1, 1)), box((0, 1, 0), (1, 2, 1))])
+    assert stacked.n_vertices == 12 and stacked.n_triangles == 22  # the shared face once
 
 
 def test_generate_set():

@@ -8,7 +8,7 @@ import pytest
 import armesh.eval.render as rmod
 from armesh.geometry.complex import SimplicialComplex
 from armesh.eval.render import (BACKGROUND, FID_VIEWS, backend_name, contact_sheet, lod_strip,
-                           render, save_png)
+                           normalization, render, save_png)
 
 HAVE_GL = backend_name() == "gl"
 BACKENDS = ["numpy", pytest.param("gl", marks=pytest.mark.skipif(
@@ -153,6 +153,14 @@ def test_empty_complex_and_bad_arguments():
     with pytest.raises(TypeError):
         render("cube", 32)
     assert render(cube(), (40, 64), supersample=1).shape == (40, 64, 3)
+
+
+def test_normalization_scales_the_longest_side_and_only_centres_a_speck():
+    sc = SimplicialComplex.from_simplices([[0, 0, 0], [2, 1, 4]])
+    center, scale = normalization(sc)
+    assert np.array_equal(center, [1, 0.5, 2]) and scale == 0.25
+    speck = SimplicialComplex.from_simplices([[0, 0, 0], [1e-13, 0, 0]])
+    assert normalization(speck)[1] == 1.0
 
 
 def test_contact_sheet_shape_and_labels():

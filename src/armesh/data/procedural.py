@@ -24,116 +24,20 @@ import zlib
 import numpy as np
 
 from armesh.geometry.complex import SimplicialComplex
-from armesh.geometry.io import clean, normalize_unit_cube
+from armesh.geometry.io import normalize_unit_cube
+from armesh.geometry.primitives import (Y_AXIS, beam, box, column, cylinder, lathe, ngon,
+                                        rect, rotate_x, union_of_parts)
 
 __all__ = ["CATEGORIES", "MAX_TRIANGLES", "generate", "generate_set"]
 
 CATEGORIES = ("chair", "table", "bench", "lamp")
 MAX_TRIANGLES = 800
 
-_X, _Y, _Z = np.eye(3)
-
-
-# =================================================================== primitives
-# A part is (vertices (n, 3), triangles (m, 3)). Winding is not kept consistent: the
-# complex is unoriented, and the renderer lights faces from both sides.
-
-def _loft(centers, rings, e1, e2, caps=(True, True)):
-    """Stack polygon rings (k, 2) placed at `centers` in the plane spanned by e1, e2,
-    join consecutive rings by quads and optionally close the ends with fans."""
-    n = len(rings[0])
-    verts = [np.asarray(c, float) + r[:, :1] * e1 + r[:, 1:] * e2 for c, r in zip(centers, rings)]
-    tris = []
-    for level in range(len(rings) - 1):
-        a, b = level * n, (level + 1) * n
-        for j in range(n):
-            k = (j + 1) % n
-            tris += [(a + j, a + k, b + k), (a + j, b + k, b + j)]
-    last = (len(rings) - 1) * n
-    for start, closed in zip((0, last), caps):
-        if closed:
-            tris += [(start, start + j, start + j + 1) for j in range(1, n - 1)]
-    return np.concatenate(verts), np.array(tris, dtype=np.int64)
-
-
-def _ngon(sides, rx, rz=None, phase=0.0):
-    """Polygon of `sides` corners on an ellipse of half-axes rx, rz."""
-    angles = phase + 2 * np.pi * np.arange(sides) / sides
-    return np.stack([rx * np.cos(angles), (rx if rz is None else rz) * np.sin(angles)], 1)
-
-
-def _rect(hx, hz):
-    return np.array([[-hx, -hz], [hx, -hz], [hx, hz], [-hx, hz]], float)
-
-
-def _perpendicular_frame(axis):
-    """Two unit vectors perpendicular to `axis`; for a vertical axis they are x and z,
-    so boxes built along y stay axis-aligned."""
-    u = axis / np.linalg.norm(axis)
-    ref = _X if abs(u[0]) < 0.9 else _Z
-    e1 = ref - ref.dot(u) * u
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(e1, u)
-
-
-def _box(lo, hi):
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    half = (hi - lo) / 2
-    mid = (lo + hi) / 2
-    return _column((mid[0], lo[1], mid[2]), (mid[0], hi[1], mid[2]), _rect(half[0], half[2]))
-
-
-def _column(bottom, top, ring_bottom, ring_top=None, caps=(True, True)):
-    """A vertical-section prism from `bottom` to `top` (both centres). The sections stay
-    horizontal even when the column leans, so a splayed leg still sits flat on the
-    floor and flush under a seat."""
-    ring_top = ring_bottom if ring_top is None else ring_top
-    return _loft([bottom, top], [ring_bottom, ring_top], _X, _Z, caps)
-
-
-def _beam(a, b, width, height):
-    """A rectangular bar from point a to point b (stretchers, rails, arms, star legs);
-    `height` is measured along the world-up side of the bar where that is defined."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    axis = b - a
-    u = axis / np.linalg.norm(axis)
-    side = np.cross(_Y, u)
-    if np.linalg.norm(side) < 1e-6:  # vertical bar
-        e1, e2 = _X, _Z
-    else:
-        e1 = side / np.linalg.norm(side)
-        e2 = np.cross(u, e1)
-    return _loft([a, b], [_rect(width / 2, height / 2)] * 2, e1, e2)
-
-
-def _lathe(a, b, profile, sides, caps=(True, True), phase=0.0):
-    """A solid (or open, without caps) of revolution about the segment a-b; `profile`
-    lists (fraction along a-b, radius) from a to b."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    e1, e2 = _perpendicular_frame(b - a)
-    centers = [a + s * (b - a) for s, _ in profile]
-    rings = [_ngon(sides, r, phase=phase) for _, r in profile]
-    return _loft(centers, rings, e1, e2, caps)
-
-
-def _cylinder(a, b, radius, sides, phase=0.0):
-    return _lathe(a, b, [(0.0, radius), (1.0, radius)], sides, phase=phase)
-
-
-def _rotate_x(parts, angle, pivot):
-    """Tilt parts about the x axis through `pivot`; positive angles lean +y toward -z
-    (a chair back reclining away from the front)."""
-    c, s = np.cos(angle), np.sin(angle)
-    rot = np.array([[1, 0, 0], [0, c, s], [0, -s, c]])
-    pivot = np.asarray(pivot, float)
-    return [((v - pivot) @ rot.T + pivot, t) for v, t in parts]
-
-
 # ================================================================ shared parts
 def _leg_ring(style, size, sides):
     if style == "round":
-        return _ngon(sides, size / 2)
-    return _rect(size / 2, size / 2)
+        return ngon(sides, size / 2)
+    return rect(size / 2, size / 2)
 
 
 def _four_legs(rng, half_x, half_z, top_y, size, inset, splay=0.0, style=None):
@@ -150,7 +54,7 @@ def _four_legs(rng, half_x, half_z, top_y, size, inset, splay=0.0, style=None):
             top = np.array([sx * (half_x - inset - size / 2), top_y,
                             sz * (half_z - inset - size / 2)])
             bottom = top * [1, 0, 1] + [sx * splay, 0, sz * splay]
-            parts.append(_column(bottom, top, ring_bottom, ring_top))
+            parts.append(column(bottom, top, ring_bottom, ring_top))
             axes.append((bottom, top))
     return parts, axes
 
@@ -170,7 +74,7 @@ def _stretchers(rng, axes, y, size, layout=None):
         bars += [(p[0], p[2]), (p[1], p[3])]
     elif layout == "H":
         bars.append(((p[0] + p[1]) / 2, (p[2] + p[3]) / 2))
-    return [_beam(a, b, size, size) for a, b in bars]
+    return [beam(a, b, size, size) for a, b in bars]
 
 
 # ======================================================================= chair
@@ -181,7 +85,7 @@ def _chair(rng):
     d = rng.uniform(0.40, 0.52)
     swivel = rng.random() < 0.2
     t = rng.uniform(0.06, 0.10) if swivel else rng.uniform(0.03, 0.07)
-    parts = [_box((-w / 2, h - t, -d / 2), (w / 2, h, d / 2))]
+    parts = [box((-w / 2, h - t, -d / 2), (w / 2, h, d / 2))]
     if swivel:
         parts += _swivel_base(rng, h - t)
     else:
@@ -208,18 +112,18 @@ def _swivel_base(rng, seat_bottom):
     sides = int(rng.integers(6, 11))
     center = np.array([0.0, hub_y, 0.0])
     parts = [
-        _cylinder(center - [0, 0.03, 0], [0, seat_bottom, 0], pole_r, sides),
-        _cylinder(center - [0, 0.03, 0], center + [0, 0.04, 0], pole_r * 1.8, sides),
-        _box((-0.1, seat_bottom - 0.03, -0.1), (0.1, seat_bottom, 0.1)),  # seat plate
+        cylinder(center - [0, 0.03, 0], [0, seat_bottom, 0], pole_r, sides),
+        cylinder(center - [0, 0.03, 0], center + [0, 0.04, 0], pole_r * 1.8, sides),
+        box((-0.1, seat_bottom - 0.03, -0.1), (0.1, seat_bottom, 0.1)),  # seat plate
     ]
     drop = rng.uniform(0.0, 0.03)
     for k in range(n_arms):
         angle = 2 * np.pi * k / n_arms + np.pi / 2
         tip = np.array([arm_len * np.cos(angle), hub_y - drop, arm_len * np.sin(angle)])
-        parts.append(_beam(center, tip, 0.045, 0.03))
+        parts.append(beam(center, tip, 0.045, 0.03))
         caster_top = tip[1] - 0.015
         floor = tip * [1, 0, 1]
-        parts.append(_box(floor - [0.02, 0, 0.02], floor + [0.02, caster_top, 0.02]))
+        parts.append(box(floor - [0.02, 0, 0.02], floor + [0.02, caster_top, 0.02]))
     return parts
 
 
@@ -235,26 +139,26 @@ def _chair_back(rng, w, d, h, t):
         bt = rng.uniform(0.02, 0.06)
         margin = rng.uniform(0.0, 0.03)
         gap = rng.uniform(0.04, 0.15) if rng.random() < 0.4 else 0.0
-        parts.append(_box((-w / 2 + margin, h + gap, z0), (w / 2 - margin, h + bh, z0 + bt)))
+        parts.append(box((-w / 2 + margin, h + gap, z0), (w / 2 - margin, h + bh, z0 + bt)))
         if gap > 0:  # a raised panel needs posts to hold it
             for sx in (-1, 1):
                 x = sx * (w / 2 - margin - post / 2)
-                parts.append(_box((x - post / 2, h - t, z0),
+                parts.append(box((x - post / 2, h - t, z0),
                                   (x + post / 2, h + gap + 0.05, z0 + post)))
     else:
         for sx in (-1, 1):
             x = sx * (w / 2 - post / 2)
-            parts.append(_box((x - post / 2, h - t, z0), (x + post / 2, h + bh, z0 + post)))
+            parts.append(box((x - post / 2, h - t, z0), (x + post / 2, h + bh, z0 + post)))
         rail_h = rng.uniform(0.04, 0.09)
         rail_t = post * 0.7
         zr = z0 + (post - rail_t) / 2
-        parts.append(_box((-w / 2 + post, h + bh - rail_h, zr),
+        parts.append(box((-w / 2 + post, h + bh - rail_h, zr),
                           (w / 2 - post, h + bh - 0.005, zr + rail_t)))
         if style == "slats":
             n = int(rng.integers(1, 4))
             for k in range(n):
                 y = h + bh * (0.25 + 0.5 * k / max(n, 1))
-                parts.append(_box((-w / 2 + post, y, zr),
+                parts.append(box((-w / 2 + post, y, zr),
                                   (w / 2 - post, y + rail_h * 0.7, zr + rail_t)))
         else:
             n = int(rng.integers(3, 7))
@@ -262,9 +166,9 @@ def _chair_back(rng, w, d, h, t):
             for k in range(n):
                 x = -w / 2 + post + (w - 2 * post) * (k + 1) / (n + 1)
                 zc = z0 + post / 2
-                parts.append(_cylinder([x, h, zc], [x, h + bh - rail_h + 0.01, zc], r, 6))
+                parts.append(cylinder([x, h, zc], [x, h + bh - rail_h + 0.01, zc], r, 6))
     tilt = np.radians(rng.uniform(0, 14)) if rng.random() < 0.7 else 0.0
-    return _rotate_x(parts, tilt, (0, h, z0))
+    return rotate_x(parts, tilt, (0, h, z0))
 
 
 def _chair_arms(rng, w, d, h):
@@ -276,10 +180,10 @@ def _chair_arms(rng, w, d, h):
     parts = []
     for sx in (-1, 1):
         x = sx * (w / 2 - aw / 2 + rng.uniform(0, 0.02))
-        parts.append(_box((x - aw / 2, arm_y, -d / 2), (x + aw / 2, arm_y + at, front)))
+        parts.append(box((x - aw / 2, arm_y, -d / 2), (x + aw / 2, arm_y + at, front)))
         post = aw * 0.6
         zp = front - post - 0.02
-        parts.append(_box((x - post / 2, h - 0.01, zp), (x + post / 2, arm_y, zp + post)))
+        parts.append(box((x - post / 2, h - 0.01, zp), (x + post / 2, arm_y, zp + post)))
     return parts
 
 
@@ -294,12 +198,12 @@ def _table(rng):
     if round_top:
         radius = rng.uniform(0.3, 0.6)
         sides = int(rng.integers(8, 13))
-        parts = [_lathe([0, under, 0], [0, height, 0], [(0, radius), (1, radius)], sides)]
+        parts = [lathe([0, under, 0], [0, height, 0], [(0, radius), (1, radius)], sides)]
         half_x = half_z = radius * rng.uniform(0.55, 0.68)  # legs inside the disc
     else:
         half_x = rng.uniform(0.4, 0.9) if not coffee else rng.uniform(0.4, 0.65)
         half_z = min(half_x, rng.uniform(0.3, 0.5))
-        parts = [_box((-half_x, under, -half_z), (half_x, height, half_z))]
+        parts = [box((-half_x, under, -half_z), (half_x, height, half_z))]
     if rng.random() < (0.55 if round_top else 0.12):
         parts += _pedestal(rng, under, min(half_x, half_z))
         return parts
@@ -326,7 +230,7 @@ def _apron(rng, axes, under):
     for i, j in ((0, 1), (2, 3), (0, 2), (1, 3)):
         a, b = tops[i].copy(), tops[j].copy()
         a[1] = b[1] = under - ah / 2
-        parts.append(_beam(a, b, at, ah))
+        parts.append(beam(a, b, at, ah))
     return parts
 
 
@@ -335,7 +239,7 @@ def _shelf(rng, axes, height, leg):
     y = rng.uniform(0.1, 0.25) * height
     p = np.array([_point_on_leg(a, y) for a in axes])
     lo, hi = p.min(0) - leg / 2, p.max(0) + leg / 2
-    return [_box((lo[0], y, lo[2]), (hi[0], y + rng.uniform(0.015, 0.03), hi[2]))]
+    return [box((lo[0], y, lo[2]), (hi[0], y + rng.uniform(0.015, 0.03), hi[2]))]
 
 
 def _pedestal(rng, under, reach):
@@ -343,19 +247,19 @@ def _pedestal(rng, under, reach):
     col_r = rng.uniform(0.035, 0.08)
     sides = int(rng.integers(6, 13))
     foot_h = rng.uniform(0.03, 0.06)
-    parts = [_cylinder([0, foot_h * 0.5, 0], [0, under, 0], col_r, sides)]
+    parts = [cylinder([0, foot_h * 0.5, 0], [0, under, 0], col_r, sides)]
     foot_r = reach * rng.uniform(0.6, 0.9)
     if rng.random() < 0.5:
-        parts.append(_lathe([0, 0, 0], [0, foot_h, 0], [(0, foot_r), (1, foot_r * 0.6)], sides))
+        parts.append(lathe([0, 0, 0], [0, foot_h, 0], [(0, foot_r), (1, foot_r * 0.6)], sides))
     else:
         n = int(rng.integers(3, 5))
         for k in range(n):
             angle = 2 * np.pi * k / n + np.pi / 4
             tip = [foot_r * np.cos(angle), foot_h / 2, foot_r * np.sin(angle)]
-            parts.append(_beam([0, foot_h / 2, 0], tip, col_r * 0.8, foot_h))
+            parts.append(beam([0, foot_h / 2, 0], tip, col_r * 0.8, foot_h))
     if rng.random() < 0.5:  # a cross plate spreads the top's load onto the column
         plate = reach * 0.5
-        parts.append(_box((-plate, under - 0.02, -plate), (plate, under, plate)))
+        parts.append(box((-plate, under - 0.02, -plate), (plate, under, plate)))
     return parts
 
 
@@ -375,10 +279,10 @@ def _bench(rng):
         sd = depth * rng.uniform(0.8, 1.0)
         ends = [-length / 2 + inset, length / 2 - inset - st]
         for x in ends:
-            parts.append(_box((x, 0, -sd / 2), (x + st, under, sd / 2)))
+            parts.append(box((x, 0, -sd / 2), (x + st, under, sd / 2)))
         if rng.random() < 0.5:
             y = rng.uniform(0.08, 0.2)
-            parts.append(_box((ends[0] + st, y, -0.03), (ends[1], y + 0.06, 0.03)))
+            parts.append(box((ends[0] + st, y, -0.03), (ends[1], y + 0.06, 0.03)))
         support_x = [x + st / 2 for x in ends]
     else:
         n_pairs = 3 if length > 1.4 and rng.random() < 0.6 else 2
@@ -386,16 +290,16 @@ def _bench(rng):
         inset = rng.uniform(0.0, 0.08)
         xs = np.linspace(-length / 2 + inset + leg / 2, length / 2 - inset - leg / 2, n_pairs)
         zf = depth / 2 - rng.uniform(0.0, 0.04) - leg / 2
-        ring = _rect(leg / 2, leg / 2)
+        ring = rect(leg / 2, leg / 2)
         for x in xs:
             for z in (-zf, zf):
-                parts.append(_column([x, 0, z], [x, under, z], ring))
+                parts.append(column([x, 0, z], [x, under, z], ring))
         if rng.random() < 0.5:
             y = rng.uniform(0.08, 0.2)
             s = leg * 0.6
-            parts.append(_beam([xs[0], y, 0], [xs[-1], y, 0], s, s))
+            parts.append(beam([xs[0], y, 0], [xs[-1], y, 0], s, s))
             for x in xs:  # cross bars tie each leg pair to the long stretcher
-                parts.append(_beam([x, y, -zf], [x, y, zf], s, s))
+                parts.append(beam([x, y, -zf], [x, y, zf], s, s))
         support_x = list(xs)
     if rng.random() < 0.4:
         parts += _bench_back(rng, support_x, length, depth, h, t)
@@ -405,14 +309,14 @@ def _bench(rng):
 def _bench_seat(rng, length, depth, h, t):
     """A solid board, or three to five slats with gaps along the length."""
     if rng.random() < 0.6:
-        return [_box((-length / 2, h - t, -depth / 2), (length / 2, h, depth / 2))]
+        return [box((-length / 2, h - t, -depth / 2), (length / 2, h, depth / 2))]
     n = int(rng.integers(3, 6))
     gap = rng.uniform(0.008, 0.02)
     slat = (depth - gap * (n - 1)) / n
     parts = []
     for k in range(n):
         z = -depth / 2 + k * (slat + gap)
-        parts.append(_box((-length / 2, h - t, z), (length / 2, h, z + slat)))
+        parts.append(box((-length / 2, h - t, z), (length / 2, h, z + slat)))
     return parts
 
 
@@ -423,15 +327,15 @@ def _bench_back(rng, support_x, length, depth, h, t):
     z0 = -depth / 2
     parts = []
     for x in support_x:
-        parts.append(_box((x - post / 2, h - t, z0), (x + post / 2, h + bh, z0 + post)))
+        parts.append(box((x - post / 2, h - t, z0), (x + post / 2, h + bh, z0 + post)))
     n = int(rng.integers(1, 4))
     board_h = bh * rng.uniform(0.15, 0.6) / n
     for k in range(n):
         y = h + bh - board_h - k * (bh * 0.8 / max(n, 1))
-        parts.append(_box((-length / 2 + 0.02, y, z0 + post),
+        parts.append(box((-length / 2 + 0.02, y, z0 + post),
                           (length / 2 - 0.02, y + board_h, z0 + post + 0.02)))
     tilt = np.radians(rng.uniform(0, 12))
-    return _rotate_x(parts, tilt, (0, h, z0))
+    return rotate_x(parts, tilt, (0, h, z0))
 
 
 # ======================================================================== lamp
@@ -458,8 +362,8 @@ def _lamp(rng):
 def _lamp_base(rng, r, t):
     if rng.random() < 0.7:
         sides = int(rng.integers(8, 13))
-        return _lathe([0, 0, 0], [0, t, 0], [(0, r), (1, r * rng.uniform(0.7, 1.0))], sides)
-    return _box((-r, 0, -r * 0.8), (r, t, r * 0.8))
+        return lathe([0, 0, 0], [0, t, 0], [(0, r), (1, r * rng.uniform(0.7, 1.0))], sides)
+    return box((-r, 0, -r * 0.8), (r, t, r * 0.8))
 
 
 def _shade(top, down, r_top, r_bottom, length, sides):
@@ -467,14 +371,14 @@ def _shade(top, down, r_top, r_bottom, length, sides):
     modelled lamp shades, which are thin surfaces."""
     top = np.asarray(top, float)
     down = np.asarray(down, float) / np.linalg.norm(down)
-    return _lathe(top, top + length * down, [(0, r_top), (1, r_bottom)], sides, caps=(False, False))
+    return lathe(top, top + length * down, [(0, r_top), (1, r_bottom)], sides, caps=(False, False))
 
 
 def _bulb(center, axis, r, sides=6):
     """A small lathe-turned bulb (a capped ring of four sections)."""
     center, axis = np.asarray(center, float), np.asarray(axis, float) / np.linalg.norm(axis)
     a, b = center - axis * r, center + axis * r
-    return _lathe(a, b, [(0, r * 0.4), (0.3, r), (0.7, r), (1, r * 0.4)], sides)
+    return lathe(a, b, [(0, r * 0.4), (0.3, r), (0.7, r), (1, r * 0.4)], sides)
 
 
 def _straight_lamp(rng, floor, height, base_t, pole_r):
@@ -490,15 +394,16 @@ def _straight_lamp(rng, floor, height, base_t, pole_r):
         split = base_t + (pole_top - base_t) * rng.uniform(0.25, 0.6)
         body_r = pole_r * rng.uniform(2.0, 4.0) if not floor else pole_r * 1.6
         bulge = body_r * rng.uniform(1.0, 1.5)
-        parts.append(_lathe([0, base_t * 0.5, 0], [0, split, 0],
+        parts.append(lathe([0, base_t * 0.5, 0], [0, split, 0],
                             [(0, body_r), (0.5, bulge), (1, body_r * 0.6)], sides))
-        parts.append(_cylinder([0, split - 0.01, 0], [0, pole_top, 0], pole_r, sides))
+        parts.append(cylinder([0, split - 0.01, 0], [0, pole_top, 0], pole_r, sides))
     else:
-        parts.append(_cylinder([0, base_t * 0.5, 0], [0, pole_top, 0], pole_r, sides))
+        parts.append(cylinder([0, base_t * 0.5, 0], [0, pole_top, 0], pole_r, sides))
     shade_sides = int(rng.integers(8, 13))
     parts.append(_shade([0, top, 0], [0, -1, 0], r_top, r_bottom, shade_h, shade_sides))
     if rng.random() < 0.6:
-        parts.append(_bulb([0, pole_top + shade_h * 0.1, 0], _Y, min(r_top * 0.6, shade_h * 0.25)))
+        parts.append(_bulb([0, pole_top + shade_h * 0.1, 0], Y_AXIS,
+                           min(r_top * 0.6, shade_h * 0.25)))
     return parts
 
 
@@ -510,19 +415,19 @@ def _arm_lamp(rng, floor, height, base_t, pole_r):
     joint = np.array([height * lean * 0.3,
                       height * rng.uniform(0.5, 0.9 if floor else 0.75), 0.0])
     start = np.array([0.0, base_t * 0.5, 0.0])
-    parts = [_cylinder(start, joint, pole_r, sides)]
+    parts = [cylinder(start, joint, pole_r, sides)]
     reach = height * rng.uniform(0.35, 0.6) if not floor else rng.uniform(0.3, 0.5)
     rise = height - joint[1]
     tip = joint + [reach, rise, 0.0]
     if not floor and rng.random() < 0.6:  # elbow: the second segment folds forward
         elbow = joint + [reach * 0.2, rise * 1.1, 0.0]
         tip = elbow + [reach * 0.8, -rise * rng.uniform(0.1, 0.4), 0.0]
-        parts.append(_cylinder(joint, elbow, pole_r, sides))
+        parts.append(cylinder(joint, elbow, pole_r, sides))
         hinge = np.array([0, 0, pole_r * 2])  # the knuckle of the elbow, across the arm
-        parts.append(_cylinder(joint - hinge, joint + hinge, pole_r * 1.5, 6))
-        parts.append(_cylinder(elbow, tip, pole_r, sides))
+        parts.append(cylinder(joint - hinge, joint + hinge, pole_r * 1.5, 6))
+        parts.append(cylinder(elbow, tip, pole_r, sides))
     else:
-        parts.append(_cylinder(joint, tip, pole_r, sides))
+        parts.append(cylinder(joint, tip, pole_r, sides))
     shade_len = rng.uniform(0.1, 0.16) if not floor else rng.uniform(0.18, 0.28)
     r_top = shade_len * rng.uniform(0.2, 0.4)
     r_bottom = shade_len * rng.uniform(0.6, 0.9)
@@ -549,13 +454,7 @@ def _rng(category: str, seed: int) -> np.random.Generator:
 
 
 def _assemble(parts) -> SimplicialComplex:
-    vertices = np.concatenate([v for v, _ in parts])
-    offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
-    triangles = np.concatenate([t + o for (_, t), o in zip(parts, offsets)])
-    # six decimals, as a saved OBJ holds them: corners that coincide up to round-off
-    # (a leg top on a seat corner) become one vertex when `clean` merges equal points
-    vertices = np.round(vertices, 6) + 0.0
-    sc = clean(vertices, np.zeros((0, 2), dtype=np.int64), triangles)
+    sc = union_of_parts(parts, decimals=6)
     unit, _, _ = normalize_unit_cube(sc.vertices)
     return SimplicialComplex(unit, sc.edges, sc.triangles)
 

@@ -48,10 +48,10 @@ Images
   are then refused, never faked.
 * :func:`fid_kid`: FID (Frechet distance of the two feature Gaussians; the trace of the
   matrix square root from an SVD / eigendecomposition, or ``scipy.linalg.sqrtm`` with
-  ``method="sqrtm"``, which takes tens of seconds at d = 2048) and KID (unbiased MMD^2 with the polynomial kernel
-  ``(x.y / d + 1)^3`` over random subsets; mean and population std over subsets), own
-  numpy implementations that agree with torchmetrics' ``FrechetInceptionDistance`` /
-  ``KernelInceptionDistance`` on the same features.
+  ``method="sqrtm"``, which takes tens of seconds at d = 2048) and KID (unbiased MMD^2
+  with the polynomial kernel ``(x.y / d + 1)^3`` over random subsets; mean and population
+  std over subsets), own numpy implementations that agree with torchmetrics'
+  ``FrechetInceptionDistance`` / ``KernelInceptionDistance`` on the same features.
 """
 
 from __future__ import annotations
@@ -63,6 +63,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from armesh.eval.surface import sample_surface
+from armesh.geometry.io import normalize_unit_cube
 
 __all__ = [
     "sample_points",
@@ -80,54 +83,18 @@ __all__ = [
 
 
 # ======================================================================= sampling
-def _normalize_cloud(points: np.ndarray) -> np.ndarray:
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    center = (lo + hi) / 2
-    extent = float((hi - lo).max())
-    scale = 1.0 / extent if extent > 0 else 1.0
-    return (points - center) * scale
-
-
 def sample_points(complex, n: int = 2048, seed: int = 0, *, normalize: bool = True) -> np.ndarray:
     """``n`` points sampled from a simplicial complex, (n, 3) float32.
 
     Triangles by area (isolated edges and points of such a shape are ignored); with no
     triangle (or zero total area), edges by length; with no edge (or zero total length),
-    the vertices, drawn uniformly with replacement. Then normalized to the unit cube
-    (bbox of the points centred at 0, longest side 1) unless ``normalize=False``.
-    Deterministic for a given ``seed``.
+    the vertices, drawn uniformly with replacement (:func:`armesh.eval.surface.sample_surface`).
+    Then normalized to the unit cube (bbox of the points centred at 0, longest side 1)
+    unless ``normalize=False``. Deterministic for a given ``seed``.
     """
-    v = np.asarray(complex.vertices, dtype=np.float64).reshape(-1, 3)
-    if len(v) == 0:
-        raise ValueError("cannot sample points from an empty complex (no vertices)")
-    if n < 1:
-        raise ValueError(f"n must be positive, got {n}")
-    rng = np.random.default_rng(seed)
-    tris = np.asarray(complex.triangles, dtype=np.int64).reshape(-1, 3)
-    edges = np.asarray(complex.edges, dtype=np.int64).reshape(-1, 2)
-    points = None
-    if len(tris):
-        a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
-        area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-        total = area.sum()
-        if total > 0 and np.isfinite(total):
-            k = rng.choice(len(tris), size=n, p=area / total)
-            r1, r2 = rng.random(n), rng.random(n)
-            s = np.sqrt(r1)  # uniform on the triangle: (1-s) a + s(1-r2) b + s r2 c
-            points = ((1 - s)[:, None] * a[k] + (s * (1 - r2))[:, None] * b[k]
-                      + (s * r2)[:, None] * c[k])
-    if points is None and len(edges):
-        p, q = v[edges[:, 0]], v[edges[:, 1]]
-        length = np.linalg.norm(q - p, axis=1)
-        total = length.sum()
-        if total > 0 and np.isfinite(total):
-            k = rng.choice(len(edges), size=n, p=length / total)
-            t = rng.random(n)[:, None]
-            points = (1 - t) * p[k] + t * q[k]
-    if points is None:
-        points = v[rng.integers(0, len(v), size=n)]
+    points = sample_surface(complex.vertices, complex.edges, complex.triangles, n, seed)
     if normalize:
-        points = _normalize_cloud(points)
+        points = normalize_unit_cube(points)[0]
     return points.astype(np.float32)
 
 
@@ -245,7 +212,8 @@ def chamfer_matrix(a, b=None, chunk: int = 16, *, device=None, backend: str = "a
     a = _as_clouds(a)
     b = a if symmetric else _as_clouds(b)
     if backend == "auto":
-        backend = "torch" if device is not None and torch.device(device).type == "cuda" else "kdtree"
+        on_cuda = device is not None and torch.device(device).type == "cuda"
+        backend = "torch" if on_cuda else "kdtree"
     if backend == "torch":
         return _chamfer_torch(a, b, symmetric, chunk, device, dtype)
     if backend == "kdtree":
@@ -272,7 +240,8 @@ def emd_matrix(a, b=None, *, points: int = 512, seed: int = 0) -> torch.Tensor:
     rng = np.random.default_rng(seed)
 
     def sub(clouds):
-        return [np.asarray(c, np.float64)[rng.choice(len(c), size=k, replace=False)] for c in clouds]
+        return [np.asarray(c, np.float64)[rng.choice(len(c), size=k, replace=False)]
+                for c in clouds]
 
     sa = sub(a)
     sb = sa if symmetric else sub(b)
@@ -359,7 +328,8 @@ def mmd_cov_1nna(sample_clouds, reference_clouds, *, chunk: int = 16, device=Non
         e_rr = emd_matrix(r, points=emd_points, seed=seed).numpy()
         mmd_e, cov_e, _ = mmd_cov(e_sr)
         acc_e, _, _ = one_nna(e_ss, e_sr, e_rr)
-        out.update(mmd_emd_x1e2=mmd_e * 1e2, cov_emd_pct=cov_e * 100, **{"1nna_emd_pct": acc_e * 100})
+        out.update(mmd_emd_x1e2=mmd_e * 1e2, cov_emd_pct=cov_e * 100,
+                   **{"1nna_emd_pct": acc_e * 100})
     return out
 
 
@@ -405,7 +375,7 @@ class _Wrapped(torch.nn.Module):
         self.owner = owner
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.owner._forward_nchw(x)
+        return self.owner.features_nchw(x)
 
 
 class InceptionFeatures:
@@ -459,7 +429,7 @@ class InceptionFeatures:
             raise RuntimeError(f"FID Inception network unavailable: {self.reason}")
 
     @torch.no_grad()
-    def _forward_nchw(self, x: torch.Tensor) -> torch.Tensor:
+    def features_nchw(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) values 0..255 -> (B, 2048) float32 on the CPU."""
         self._require()
         x = x.to(self.device, torch.float32)
@@ -482,7 +452,7 @@ class InceptionFeatures:
         out = []
         for i in range(0, len(images), self.batch_size):
             x = torch.from_numpy(np.ascontiguousarray(images[i:i + self.batch_size]))
-            out.append(self._forward_nchw(x.permute(0, 3, 1, 2)).double().numpy())
+            out.append(self.features_nchw(x.permute(0, 3, 1, 2)).double().numpy())
         return np.concatenate(out) if out else np.zeros((0, self.dim))
 
     def as_module(self) -> torch.nn.Module:
@@ -587,5 +557,5 @@ def fid_kid(sample_images, reference_images, features: InceptionFeatures | None 
     fs, fr = features(sample_images), features(reference_images)
     kid_mean, kid_std = kid_from_features(fs, fr, subsets=kid_subsets,
                                           subset_size=kid_subset_size, seed=seed)
-    return {"fid": fid_from_features(fs, fr, method=fid_method), "kid_mean": kid_mean, "kid_std": kid_std,
-            "n_samples": len(fs), "n_references": len(fr)}
+    return {"fid": fid_from_features(fs, fr, method=fid_method), "kid_mean": kid_mean,
+            "kid_std": kid_std, "n_samples": len(fs), "n_references": len(fr)}

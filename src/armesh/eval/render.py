@@ -57,7 +57,7 @@ from functools import lru_cache
 import numpy as np
 
 from armesh.geometry.complex import SimplicialComplex
-from armesh.geometry.io import atomic_write
+from armesh.geometry.io import atomic_write, unit_cube_frame
 
 __all__ = ["render", "contact_sheet", "lod_strip", "save_png", "backend_name",
            "normalization", "scene_triangles", "DEFAULT_VIEW", "FID_VIEWS",
@@ -87,12 +87,8 @@ CYLINDER_SIDES = 12
 def normalization(sc: SimplicialComplex) -> tuple[np.ndarray, float]:
     """(center, scale) that maps the complex's bounding box into the unit cube:
     x -> (x - center) * scale, the longest side becoming 1."""
-    v = np.asarray(sc.vertices, dtype=np.float64)
-    if len(v) == 0:
-        return np.zeros(3), 1.0
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    extent = float((hi - lo).max())
-    return (lo + hi) / 2, (1.0 / extent if extent > 1e-12 else 1.0)
+    # below 1e-12 across a complex is only centred: scaled up, its shape would be round-off
+    return unit_cube_frame(np.asarray(sc.vertices, dtype=np.float64), min_extent=1e-12)
 
 
 @lru_cache(maxsize=4)
@@ -386,10 +382,12 @@ def _render_numpy_view(pos, nrm, col, view, width, height):
         l2 = ((x1[t] - x0[t]) * (cy - y0[t]) - (cx - x0[t]) * (y1[t] - y0[t])) / area[t]
         l0 = 1 - l1 - l2
         inside = (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
-        t, px, py, l0, l1, l2 = t[inside], px[inside], py[inside], l0[inside], l1[inside], l2[inside]
+        t, px, py = t[inside], px[inside], py[inside]
+        l0, l1, l2 = l0[inside], l1[inside], l2[inside]
         z = l0 * sz[t, 0] + l1 * sz[t, 1] + l2 * sz[t, 2]
         keep = (z >= -1) & (z <= 1)
-        t, px, py, l0, l1, l2, z = t[keep], px[keep], py[keep], l0[keep], l1[keep], l2[keep], z[keep]
+        t, px, py, z = t[keep], px[keep], py[keep], z[keep]
+        l0, l1, l2 = l0[keep], l1[keep], l2[keep]
         pix = py * width + px
         order = np.lexsort((t, z, pix))
         first = np.ones(len(order), dtype=bool)
@@ -454,7 +452,8 @@ def _views(views):
     if arr.shape == (2,):
         return [tuple(arr)], True
     if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) == 0:
-        raise ValueError(f"views must be (elevation, azimuth) pairs in degrees, got shape {arr.shape}")
+        raise ValueError(f"views must be (elevation, azimuth) pairs in degrees, "
+                         f"got shape {arr.shape}")
     return [tuple(v) for v in arr], False
 
 
@@ -601,7 +600,8 @@ def _png_bytes(image: np.ndarray) -> bytes:
 
     def chunk(kind, data):
         body = kind + data
-        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body) & 0xFFFFFFFF)
+        crc = zlib.crc32(body) & 0xFFFFFFFF
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", crc)
 
     return (b"\x89PNG\r\n\x1a\n"
             + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, color_type, 0, 0, 0))

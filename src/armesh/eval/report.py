@@ -28,7 +28,7 @@ def reference_complexes(path) -> list:
 
         return decoded_shapes(path, "val")
     files = sorted(p for p in path.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
-                   or p.name.endswith(".psc.jsonl"))
+                   or is_psc_path(p))
     if not files:
         raise ReportError(f"{path}: no meshes or PSC files")
     return [PSC.load(f).lod() if is_psc_path(f) else load(f)[0] for f in files]

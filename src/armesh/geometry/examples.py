@@ -2,37 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from armesh.geometry.complex import SimplicialComplex
-from armesh.geometry.io import clean
-
-# corners of the unit cube and its 12 triangles (outward-facing)
-_CUBE_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
-_CUBE_TRIANGLES = np.array([
-    [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-    [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
-])
-
-
-def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of an axis-aligned box."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    return lo + _CUBE_CORNERS * (hi - lo), _CUBE_TRIANGLES.copy()
-
-
-def union_of_parts(parts) -> SimplicialComplex:
-    """Concatenate (vertices, triangles) parts into one complex; parts may intersect.
-
-    Coincident corners are merged as on loading a file, so parts that touch at a corner
-    share that vertex (a non-manifold junction, as in ShapeNet furniture)."""
-    vertices, triangles, offset = [], [], 0
-    for v, t in parts:
-        vertices.append(v)
-        triangles.append(t + offset)
-        offset += len(v)
-    return clean(np.concatenate(vertices), np.zeros((0, 2), dtype=np.int64),
-                 np.concatenate(triangles))
+from armesh.geometry.primitives import box, union_of_parts
 
 
 def chair(seat_height=0.45, seat_width=0.5, seat_depth=0.5, back_height=0.5,

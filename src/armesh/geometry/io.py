@@ -28,7 +28,8 @@ import numpy as np
 from armesh.geometry.complex import SimplicialComplex, canonical_rows
 
 __all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "clean",
-           "clean_with_map", "normalize_unit_cube", "save", "atomic_write", "MESH_SUFFIXES"]
+           "clean_with_map", "unit_cube_frame", "normalize_unit_cube", "save", "atomic_write",
+           "MESH_SUFFIXES"]
 
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
 
@@ -250,15 +251,22 @@ def check_arrays(vertices, edges, triangles, where):
 
 
 # ----------------------------------------------------------------- cleanup
-def normalize_unit_cube(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Centre the bounding box at 0 and scale its longest side to 1."""
+def unit_cube_frame(vertices: np.ndarray, min_extent: float = 0.0) -> tuple[np.ndarray, float]:
+    """(center, scale) with (vertices - center) * scale in the unit cube: the bounding-box
+    centre, and 1 / its longest side (1 when that side is not longer than `min_extent`,
+    so a point or a speck is only centred)."""
     if len(vertices) == 0:
-        return vertices, np.zeros(3), 1.0
+        return np.zeros(3), 1.0
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    center = (lo + hi) / 2
     extent = float((hi - lo).max())
-    scale = 1.0 / extent if extent > 0 else 1.0
-    return (vertices - center) * scale, center, scale
+    return (lo + hi) / 2, (1.0 / extent if extent > min_extent else 1.0)
+
+
+def normalize_unit_cube(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Centre the bounding box at 0 and scale its longest side to 1: (vertices, center,
+    scale) as `unit_cube_frame` gives them."""
+    center, scale = unit_cube_frame(vertices)
+    return ((vertices - center) * scale if len(vertices) else vertices), center, scale
 
 
 def _merge_map(vertices: np.ndarray, tolerance: float) -> np.ndarray:

@@ -33,7 +33,8 @@ from armesh.geometry.io import atomic_write
 
 __all__ = ["V0", "V1", "E0", "E1", "E2", "E3", "F0", "F1", "F2", "Split", "PSC",
            "PSCError", "Replay", "check_labels", "FORMAT_NAME", "FORMAT_VERSION",
-           "FORBIDDEN_EDGE_LABELS", "PSC_SUFFIXES", "psc_format", "is_psc_path", "psc_stem"]
+           "FORBIDDEN_EDGE_LABELS", "PSC_SUFFIXES", "psc_format", "is_psc_path", "psc_stem",
+           "LIBPSC_CODES", "LIBPSC_LABELS"]
 
 V0, V1, E0, E1, E2, E3, F0, F1, F2 = range(9)
 FORMAT_NAME = "armesh-psc"
@@ -373,9 +374,9 @@ def _read_jsonl(path) -> PSC:
 
 
 # libpsc's text format: 2-character labels, '9x' vertex, '8x' edge, '7x' triangle
-_LIBPSC_PREFIX = {V0: "90", V1: "91", E0: "80", E1: "81", E2: "82", E3: "83",
-                  F0: "70", F1: "71", F2: "72"}
-_LIBPSC_LABEL = {code: lab for lab, code in _LIBPSC_PREFIX.items()}
+LIBPSC_CODES = {V0: "90", V1: "91", E0: "80", E1: "81", E2: "82", E3: "83",
+                F0: "70", F1: "71", F2: "72"}
+LIBPSC_LABELS = {code: lab for lab, code in LIBPSC_CODES.items()}
 
 
 def _write_libpsc(f, psc: PSC) -> None:
@@ -384,7 +385,7 @@ def _write_libpsc(f, psc: PSC) -> None:
     x, y, z = psc.root
     f.write(f"Simplex 0 1 {x!r} {y!r} {z!r}\n#\n")
     for i, split in enumerate(psc.splits):
-        code = "".join(_LIBPSC_PREFIX[lab] for lab in split.topo)
+        code = "".join(LIBPSC_CODES[lab] for lab in split.topo)
         dx, dy, dz = split.offset
         f.write(f"{split.vsid + 1} {i + 2}\n{code}\n"
                 f"{0 if split.midpoint else 1} {dx!r} {dy!r} {dz!r}\n-1\n-1\n")
@@ -413,7 +414,7 @@ def _read_libpsc(path) -> PSC:
             vs, vt = (int(v) for v in lines[i].split())
             code = lines[i + 1]
             bit, *delta = lines[i + 2].split()
-            topo = tuple(_LIBPSC_LABEL[code[k:k + 2]] for k in range(0, len(code), 2))
+            topo = tuple(LIBPSC_LABELS[code[k:k + 2]] for k in range(0, len(code), 2))
             if len(code) % 2 or vt != len(splits) + 2:
                 raise ValueError
             splits.append(Split(vs - 1, int(bit) == 0, tuple(float(v) for v in delta), topo))
