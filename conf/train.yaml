@@ -13,6 +13,8 @@ ckpt_path: null          # a checkpoint to resume from ("last" resumes this run'
 compile: false
 
 module:
+  _target_: armesh.model.module.ARMeshLM
+  _convert_: all         # plain lists among the checkpoint's hyperparameters
   lr: 1.0e-4
   weight_decay: 0.1
   betas: [0.9, 0.95]

@@ -57,10 +57,10 @@ def write(rows, path, title, vocab):
 
 
 def trained(checkpoint):
-    from armesh.generate.sampler import load_checkpoint
+    from armesh.model.checkpoint import load_checkpoint
 
     model, tokenizer, info = load_checkpoint(checkpoint)
-    n_categories = int(info.get("n_categories", 0))
+    n_categories = info.n_categories
     rows = [run("demo (trained)", model, tokenizer, b, n_categories) for b in (1, 64)]
     write(rows, ROOT / "experiments" / "results" / "bench_generate_trained.md",
           f"Generation speed (CPU, trained checkpoint {checkpoint})", tokenizer.vocab_size)

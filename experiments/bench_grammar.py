@@ -82,10 +82,11 @@ def main():
              "| shape (<= 800 tri) | BPE tokens | first_valid mean us | worst us | "
              "full mask mean us | worst us |", "|---|---|---|---|---|---|"]
     lines += [f"| {n} | {c} | {a:.1f} | {b:.0f} | {m:.0f} | {w:.0f} |" for n, c, a, b, m, w in rows]
-    lines += ["", f"All: first_valid mean {np.mean(first_times) * 1e6:.1f} us "
-              f"(p99 {np.percentile(first_times, 99) * 1e6:.0f}, worst {np.max(first_times) * 1e6:.0f}); "
-              f"full mask mean {np.mean(mask_times) * 1e6:.0f} us "
-              f"(p99 {np.percentile(mask_times, 99) * 1e6:.0f}, worst {np.max(mask_times) * 1e6:.0f})."]
+    first_us, mask_us = np.asarray(first_times) * 1e6, np.asarray(mask_times) * 1e6
+    lines += ["", f"All: first_valid mean {first_us.mean():.1f} us "
+              f"(p99 {np.percentile(first_us, 99):.0f}, worst {first_us.max():.0f}); "
+              f"full mask mean {mask_us.mean():.0f} us "
+              f"(p99 {np.percentile(mask_us, 99):.0f}, worst {mask_us.max():.0f})."]
     (ROOT / "experiments" / "results" / "bench_grammar.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines[-1:]))
 

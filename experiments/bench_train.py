@@ -68,7 +68,8 @@ def main():
             print(rows[-1], flush=True)
     lines = ["# Training throughput (forward + backward + AdamW, packed rows of 4 documents)", "",
              f"Command: `python experiments/bench_train.py` on {machine()}, device {device}, "
-             f"torch {torch.__version__}, {torch.get_num_threads()} threads, vocabulary {args.vocab}.",
+             f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+             f"vocabulary {args.vocab}.",
              "", "| model | parameters | context | step s | tokens/s | peak MB |",
              "|---|---|---|---|---|---|"]
     lines += [f"| {r['name']} | {r['params'] / 1e6:.1f}M | {r['context']} | {r['step_s']:.2f} | "

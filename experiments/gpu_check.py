@@ -137,7 +137,8 @@ def generation_speed(lines, device, batch=64, n_vertices=200, size=(12, 12, 768)
     seconds = time.perf_counter() - t0
     share = timing["grammar_s"] / max(1e-9, timing["grammar_s"] + timing["model_s"])
     lines.append(f"| {n_layer}x{n_embd} | {batch} | {n_vertices} | {timing['tokens']} | "
-                 f"{timing['tokens'] / seconds:,.0f} | {seconds / batch:.3f} | {share * 100:.1f}% |")
+                 f"{timing['tokens'] / seconds:,.0f} | {seconds / batch:.3f} | "
+                 f"{share * 100:.1f}% |")
     assert all(s.psc.n_vertices == n_vertices for s in samples if s.stop == "vertices")
 
 

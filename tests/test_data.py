@@ -101,3 +101,24 @@ def test_sources_report_the_config_key(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(DataError, match="no mesh files"):
         list(mesh_folder(tmp_path / "empty"))
+
+
+def test_datamodule_from_the_data_group_reads_its_source_lazily(tmp_path):
+    source = {"_target_": "armesh.data.sources.procedural", "n_per_category": 2}
+    module = dm.ARMeshDataModule(source, categories=["chair", "lamp"], filter_categories=["lamp"],
+                                 penalties=[0.0, 10.0, 1.0], n_augment=0, val_fraction=0.3,
+                                 vocab_size=700, max_tokens=4096, context=4096,
+                                 rows_per_batch=1, cache_root=tmp_path / "cache", seed=3)
+    assert module.settings == PreprocessSettings(
+        source=source, categories=["chair", "lamp"], penalties=[0.0, 10.0, 1.0], n_augment=0,
+        val_fraction=0.3, vocab_size=700, max_tokens=4096, seed=3)
+    assert not (tmp_path / "cache").exists()  # nothing is read before it is needed
+    assert {s.category for s in module.shapes()} == {"chair", "lamp"}  # data.categories
+    module.prepare_data()
+    module.setup("fit")
+    assert module.directory == cache_dir(tmp_path / "cache", module.settings)
+    assert module.meta["n_categories"] == 2 and module.vocab_size == module.meta["vocab_size"]
+    docs = torch.cat([r["doc_ids"].flatten() for r in module.train_dataloader()]).unique()
+    lamps = sum(1 for _ in TokenShards(module.directory, "train", categories=["lamp"],
+                                       shuffle=False))
+    assert 0 < len(docs[docs >= 0]) == lamps  # filter_categories

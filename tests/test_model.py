@@ -115,7 +115,8 @@ def test_packed_documents_equal_documents_alone(backend):
         packed = model(idx, doc_ids)
         for row, start, tokens in docs:
             alone = model(tokens[None])[0]
-            torch.testing.assert_close(packed[row, start : start + len(tokens)], alone, atol=ATOL, rtol=1e-4)
+            torch.testing.assert_close(packed[row, start : start + len(tokens)], alone,
+                                       atol=ATOL, rtol=1e-4)
 
 
 def test_explicit_positions_override_document_positions():
@@ -161,7 +162,8 @@ def test_kv_cache_truncate_and_reextend():
         assert cache.length == 18
         # backtrack into the prefix, then go on differently, one token then a chunk
         cache.truncate(9)
-        got = torch.cat([model(new_tail[:, :1], kv_cache=cache), model(new_tail[:, 1:], kv_cache=cache)], dim=1)
+        got = torch.cat([model(new_tail[:, :1], kv_cache=cache),
+                         model(new_tail[:, 1:], kv_cache=cache)], dim=1)
         expected = model(torch.cat([prefix[:, :9], new_tail], dim=1))[:, 9:]
     torch.testing.assert_close(got, expected, atol=ATOL, rtol=1e-4)
     assert cache.length == 14
@@ -295,7 +297,8 @@ def _varlen_emulator(q, k, v, cu_q, cu_k, max_q, max_k, window_size=(-1, -1), **
     assert max(b - a for a, b in zip(bounds, bounds[1:])) <= max_q
     for a, b in zip(bounds, bounds[1:]):
         qs, ks, vs = (x[a:b].transpose(0, 1) for x in (q, k, v))  # (H, n, D)
-        out[a:b] = torch.nn.functional.scaled_dot_product_attention(qs, ks, vs, is_causal=True).transpose(0, 1)
+        attended = torch.nn.functional.scaled_dot_product_attention(qs, ks, vs, is_causal=True)
+        out[a:b] = attended.transpose(0, 1)
     return out
 
 
@@ -307,7 +310,8 @@ def test_cuda_backend_paths_with_cpu_stand_ins(backend, monkeypatch):
     from torch.nn.attention.flex_attention import flex_attention
 
     monkeypatch.setattr(model_module, "backend_unavailable", lambda *a: None)
-    monkeypatch.setattr(model_module, "_flex_attention", lambda: flex_attention)  # eager works on CPU
+    # eager flex attention works on the CPU
+    monkeypatch.setattr(model_module, "_flex_attention", lambda: flex_attention)
     monkeypatch.setattr(model_module, "_flash_attn_varlen_func", lambda: None)
     monkeypatch.setattr(model_module, "_torch_varlen_attn", lambda: _varlen_emulator)
 
@@ -317,3 +321,93 @@ def test_cuda_backend_paths_with_cpu_stand_ins(backend, monkeypatch):
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # eager flex warns that it is unfused
         torch.testing.assert_close(model(idx, doc_ids), ref(idx, doc_ids), atol=ATOL, rtol=1e-4)
+
+
+# -----------------------------------------------------------------------------
+# the checkpoint contract (armesh.model.checkpoint)
+
+
+def tiny_info():
+    from armesh.model.checkpoint import CheckpointInfo
+    from armesh.tokens.bpe import BPETokenizer
+
+    bpe = BPETokenizer.train([[[1, 2, 3], [4, 5]]] * 4, vocab_size=600)
+    return CheckpointInfo(model=tiny_config().to_dict(),
+                          tokenizer_json=bpe.to_json(), tokenizer_sha256=bpe.sha256,
+                          penalties=[0.0, 10.0, 1.0], categories=["chair", "lamp"],
+                          conditional=True, n_categories=2, cache_key="k", cache_dir="/c/k")
+
+
+def write_checkpoint(path, model, info=None, **extra):
+    from armesh.model.checkpoint import save_info
+
+    checkpoint = {"state_dict": {f"model.{k}": v for k, v in model.state_dict().items()},
+                  "hyper_parameters": {"lr": 1e-4}, **extra}
+    if info is not None:
+        save_info(checkpoint, info)
+    torch.save(checkpoint, path)
+    return path
+
+
+def test_checkpoint_round_trip_without_a_tokenizer_file(tmp_path):
+    from armesh.model.checkpoint import load_checkpoint, load_weights
+
+    model = tiny_model()
+    info = tiny_info()
+    path = write_checkpoint(tmp_path / "a.ckpt", model, info)
+    back, tokenizer, read = load_checkpoint(path)
+    assert read == info and read.penalties == (0.0, 10.0, 1.0)
+    assert tokenizer.sha256 == info.tokenizer_sha256 and list(tmp_path.iterdir()) == [path]
+    assert not back.training
+    for a, b in zip(back.state_dict().values(), model.state_dict().values()):
+        assert torch.equal(a, b)
+    fresh = tiny_model(seed=1)
+    load_weights(fresh, path)
+    assert torch.equal(fresh.transformer.wte.weight, model.transformer.wte.weight)
+
+
+def test_checkpoint_before_the_contract_still_loads(tmp_path):
+    from dataclasses import asdict
+
+    from armesh.model.checkpoint import load_checkpoint
+
+    model = tiny_model()
+    info = tiny_info()
+    hparams = {"model": info.model, "tokenizer": "/gone/tokenizer.json",
+               "data_info": {"cache": info.cache_dir, "key": info.cache_key,
+                             "tokenizer_sha256": info.tokenizer_sha256,
+                             "penalties": list(info.penalties), "categories": info.categories,
+                             "conditional": True, "n_categories": 2}}
+    path = write_checkpoint(tmp_path / "old.ckpt", model, armesh_tokenizer_json=info.tokenizer_json)
+    checkpoint = torch.load(path, weights_only=False)
+    checkpoint["hyper_parameters"] = hparams
+    torch.save(checkpoint, path)
+    _, tokenizer, read = load_checkpoint(path)
+    assert asdict(read) == asdict(info) and tokenizer.sha256 == info.tokenizer_sha256
+
+
+def test_bad_checkpoints_raise_one_line_errors(tmp_path):
+    from dataclasses import replace
+
+    from armesh.model.checkpoint import CheckpointError, load_checkpoint, load_weights
+
+    model = tiny_model()
+    info = tiny_info()
+    garbage = tmp_path / "garbage.ckpt"
+    garbage.write_bytes(b"\x00not a checkpoint")
+    cases = {
+        "none.ckpt": (tmp_path / "none.ckpt", "no such checkpoint"),
+        "garbage.ckpt": (garbage, "not an armesh checkpoint"),
+        "no_info.ckpt": (write_checkpoint(tmp_path / "no_info.ckpt", model), "not an armesh"),
+        "hash.ckpt": (write_checkpoint(tmp_path / "hash.ckpt", model,
+                                       replace(info, tokenizer_sha256="0" * 64)), "sha256"),
+        "other.ckpt": (write_checkpoint(tmp_path / "other.ckpt", tiny_model(n_embd=32), info),
+                       "does not fit"),
+    }
+    for name, (path, needle) in cases.items():
+        with pytest.raises(CheckpointError, match=needle) as caught:
+            load_checkpoint(path)
+        message = str(caught.value)
+        assert name in message and "\n" not in message
+    with pytest.raises(CheckpointError, match="does not fit"):
+        load_weights(tiny_model(), cases["other.ckpt"][0])

@@ -1,6 +1,10 @@
-"""Every experiment config composes and runs fast_dev_run on the CPU (tiny model)."""
+"""Every experiment config composes and runs fast_dev_run on the CPU (tiny model); a
+missing or wrong path stops with one line."""
 
+import os
 import pickle
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +14,7 @@ from omegaconf import open_dict
 
 from armesh.train import CONF_DIR, train
 
+ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted(p.stem for p in (Path(CONF_DIR) / "experiment").glob("*.yaml"))
 
 
@@ -68,8 +73,7 @@ def compose_tiny(name, tmp_path, data_paths, overrides=(), logger="csv"):
             cfg.data.source.path = str(data_paths / "shapenet.pkl")
         else:
             cfg.data.source.path = str(data_paths / "things")
-        if cfg.module.pretrained == "???":
-            cfg.module.pretrained = None
+        cfg.module.pretrained = None  # the fine-tunes' mandatory value
         cfg.hydra.runtime.output_dir = cfg.paths.output
     return cfg
 
@@ -95,26 +99,30 @@ def real_steps(cfg, steps):
 def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, data_paths):
     import torch
 
+    from armesh.model.checkpoint import load_checkpoint, read_checkpoint
     from armesh.model.module import ARMeshLM
 
     train(real_steps(compose_tiny("demo", tmp_path, data_paths), 2))
     last = tmp_path / "out" / "checkpoints" / "last.ckpt"
-    checkpoint = torch.load(last, map_location="cpu", weights_only=False)
-    hparams = checkpoint["hyper_parameters"]
-    assert '"armesh-bpe"' in checkpoint["armesh_tokenizer_json"]
-    assert hparams["data_info"]["penalties"] == [0.0, 1.0, 1.0]
-    assert hparams["data_info"]["categories"] == ["chair", "table", "bench", "lamp"]
-    assert hparams["model"]["vocab_size"] > 0
-    finetune = ARMeshLM(model=hparams["model"], pretrained=str(last), lr=1e-5)
-    weight = checkpoint["state_dict"]["model.transformer.wte.weight"]
+    state, info = read_checkpoint(last)
+    assert '"armesh-bpe"' in info.tokenizer_json
+    assert info.penalties == (0.0, 1.0, 1.0)
+    assert info.categories == ["chair", "table", "bench", "lamp"]
+    assert info.conditional and info.n_categories == 4
+    assert info.model["vocab_size"] == info.tokenizer().vocab_size
+    assert Path(info.cache_dir).name == info.cache_key
+    model, tokenizer, _ = load_checkpoint(last)
+    assert tokenizer.sha256 == info.tokenizer_sha256
+    hparams = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]
+    assert hparams["lr"] == 1e-3 and "info" not in hparams
+    finetune = ARMeshLM(info=info, pretrained=str(last), lr=1e-5)
+    weight = state["transformer.wte.weight"]
     assert torch.equal(finetune.model.transformer.wte.weight, weight)
+    assert torch.equal(model.transformer.wte.weight, weight)
 
 
 def test_gpu_check_script_dry_run():
-    import subprocess
-    import sys
-
-    script = Path(CONF_DIR).parent / "experiments" / "gpu_check.py"
+    script = ROOT / "experiments" / "gpu_check.py"
     proc = subprocess.run([sys.executable, str(script), "--dry-run"], capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -163,3 +171,61 @@ def test_sample_metrics_callback_logs_per_ratio(tmp_path, data_paths):
         assert f"val/cov_cd_pct_{tag}" in header and f"val/1nna_cd_pct_{tag}" in header
     assert list((tmp_path / "out" / "samples").glob("epoch*.png"))
     assert SampleMetrics().ratios == (0.1, 0.2, 0.5, 1.0)
+
+
+def run_train(cwd, *args):
+    env = {**os.environ, "WANDB_MODE": "offline", "HYDRA_FULL_ERROR": "0"}
+    return subprocess.run([sys.executable, "-m", "armesh.train", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+# (arguments, the key the message names, what it expects, the example override)
+SHAPENET = ("data.source.path", "MeshGPT's preprocessed ShapeNet pickle",
+            "data.source.path=/data/shapenet_meshgpt.pkl")
+FOLDER = ("data.source.path", "a folder of OBJ/PLY/OFF/STL/GLB meshes",
+          "data.source.path=/data/meshes")
+PRETRAINED = ("module.pretrained", "the checkpoint of the pretraining run",
+              "module.pretrained=outputs/shapenet_pretrain/")
+BAD_PATHS = {
+    "pretrain_unset": (["+experiment=shapenet_pretrain"], *SHAPENET),
+    "pretrain_missing_file": (["+experiment=shapenet_pretrain", "data.source.path={tmp}/none.pkl"],
+                              *SHAPENET),
+    "multirun_unset": (["-m", "+experiment=shapenet_pretrain", "data.penalties=[0,1,1],[0,10,1]"],
+                       *SHAPENET),
+    "thingi_unset": (["+experiment=thingi10k_fit"], *FOLDER),
+    "thingi_missing_folder": (["+experiment=thingi10k_fit", "data.source.path={tmp}/none"],
+                              *FOLDER),
+    "thingi_file_not_folder": (["+experiment=thingi10k_fit", "data.source.path={pickle}"],
+                               *FOLDER),
+    "mesh_folder_unset": (["data=mesh_folder"], *FOLDER),
+    "shapenet_group_unset": (["data=shapenet_meshgpt"], *SHAPENET),
+    "finetune_data_unset": (["+experiment=shapenet_finetune_chair"], *SHAPENET),
+    "finetune_pretrained_unset": (["+experiment=shapenet_finetune_lamp",
+                                   "data.source.path={pickle}"], *PRETRAINED),
+    "finetune_pretrained_missing": (["+experiment=shapenet_finetune_table",
+                                     "data.source.path={pickle}",
+                                     "module.pretrained={tmp}/none.ckpt"], *PRETRAINED),
+    "multirun_finetune_unset": (["-m", "+experiment=shapenet_finetune_bench",
+                                 "data.source.path={pickle}", "module.lr=1e-5,2e-5"],
+                                *PRETRAINED),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PATHS))
+def test_missing_or_wrong_path_stops_with_one_line(case, tmp_path, data_paths):
+    args, key, expected, example = BAD_PATHS[case]
+    args = [a.format(tmp=tmp_path, pickle=data_paths / "shapenet.pkl") for a in args]
+    proc = run_train(tmp_path, *args)
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    assert line.startswith("armesh.train: error: ") and key in line, proc.stderr[-2000:]
+    assert expected in line and example in line, line
+    assert not (tmp_path / "data" / "cache").exists()  # stopped before any preprocessing
+
+
+@pytest.mark.parametrize("name", ["shapenet_pretrain", "shapenet_finetune_chair"])
+def test_cfg_job_prints_the_config_with_mandatory_values_unset(name, tmp_path):
+    proc = run_train(tmp_path, f"+experiment={name}", "--cfg", "job")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert f"task_name: {name}" in proc.stdout and "path: ???" in proc.stdout

@@ -1,4 +1,7 @@
-# settings shared by every data source
+# settings shared by every data source; the group is the datamodule's arguments
+_target_: armesh.data.datamodule.ARMeshDataModule
+_recursive_: false           # data.source is instantiated only when its shapes are needed
+_convert_: all               # plain lists and dicts: the source config is part of the cache key
 categories: [chair, table, bench, lamp]
 filter_categories: null      # train on these categories only (fine-tuning)
 penalties: [0.0, 1.0, 1.0]   # GSlim VEF penalties

@@ -1,15 +1,9 @@
 # @package _global_
-# fine-tune the pretrained model on one category at lr 1e-5
+# fine-tune the pretrained model on ShapeNet's lamp category (module.pretrained=.../last.ckpt)
 defaults:
-  - shapenet_pretrain
+  - shared/shapenet_finetune
   - _self_
 
 task_name: shapenet_finetune_lamp
 data:
   filter_categories: [lamp]
-module:
-  pretrained: ???          # set module.pretrained=/path/to/pretrain/last.ckpt
-  lr: 1.0e-5
-  warmup_steps: 200
-trainer:
-  max_steps: 50000

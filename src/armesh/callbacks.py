@@ -22,7 +22,8 @@ class SampleMetrics(L.Callback):
                  ratios=(0.1, 0.2, 0.5, 1.0), max_vertices: int | None = None,
                  max_tokens: int | None = None, points: int = 2048, seed: int = 0,
                  output_dir: str | None = None):
-        self.every_n_epochs, self.n_samples, self.n_reference = every_n_epochs, n_samples, n_reference
+        self.every_n_epochs, self.n_samples = every_n_epochs, n_samples
+        self.n_reference = n_reference
         self.ratios, self.max_vertices, self.max_tokens = tuple(ratios), max_vertices, max_tokens
         self.points, self.seed, self.output_dir = points, seed, output_dir
         self._references = None
@@ -33,7 +34,8 @@ class SampleMetrics(L.Callback):
             from armesh.eval.metrics import sample_point_clouds
 
             shapes = decoded_shapes(trainer.datamodule.directory, "val", self.n_reference)
-            self._references = sample_point_clouds(shapes, n=self.points, seed=1) if shapes else None
+            self._references = (sample_point_clouds(shapes, n=self.points, seed=1)
+                                if shapes else None)
         return self._references
 
     def on_validation_epoch_end(self, trainer, pl_module):
@@ -44,14 +46,12 @@ class SampleMetrics(L.Callback):
         references = self._reference_clouds(trainer)
         if references is None:
             return
-        from armesh.tokens.bpe import BPETokenizer
         from armesh.eval.metrics import mmd_cov_1nna, sample_point_clouds
         from armesh.eval.render import contact_sheet, render, save_png
         from armesh.generate.sampler import SampleSettings, sample
 
-        info = pl_module.hparams.get("data_info") or {}
-        n_categories = int(info.get("n_categories", 0))
-        tokenizer = BPETokenizer.load(pl_module.hparams["tokenizer"])
+        n_categories = pl_module.info.n_categories
+        tokenizer = pl_module.info.tokenizer()
         settings = SampleSettings(max_vertices=self.max_vertices, max_tokens=self.max_tokens,
                                   seed=self.seed, batch_size=self.n_samples)
         was_training = pl_module.model.training

@@ -1,71 +1,148 @@
 """Hydra entry point: `python -m armesh.train [+experiment=NAME] [key=value ...]`.
 
-Composes `conf/train.yaml`, builds the token cache for the data settings (reused when
-present and valid), trains with Lightning and leaves checkpoints that hold everything
-needed to sample later (model config, tokenizer path and hash, penalties, categories).
+Composes `conf/train.yaml` (the package `armesh.conf`), builds the token cache for the
+data settings (reused when present and valid), trains with Lightning and leaves
+checkpoints that hold everything needed to sample later (`armesh.model.checkpoint`).
+The datamodule and the LightningModule are instantiated from the `_target_` of the
+`data` and `module` groups.
 """
 
 from __future__ import annotations
 
 import os
+from importlib.resources import files
 from pathlib import Path
 
-CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+__all__ = ["CONF_DIR", "compose", "build_datamodule", "check_data_path", "check_pretrained",
+           "checkpoint_info", "train", "main"]
+
+CONF_DIR = str(files("armesh.conf"))
+
+# what a source's data.source.path must hold, for the one-line error that a missing or
+# wrong path stops with: (description, example, kind of path)
+DATA_PATHS = {
+    "armesh.data.sources.shapenet_meshgpt": (
+        "MeshGPT's preprocessed ShapeNet pickle, or a folder of them",
+        "/data/shapenet_meshgpt.pkl", "file or folder"),
+    "armesh.data.sources.mesh_folder": (
+        "a folder of OBJ/PLY/OFF/STL/GLB meshes (subfolders name the categories)",
+        "/data/meshes", "folder"),
+}
+OTHER_DATA_PATH = ("the data", "/data/...", "file or folder")
+PRETRAINED = ("the checkpoint of the pretraining run",
+              "outputs/shapenet_pretrain/<date>/checkpoints/last.ckpt", "file")
+
+
+def compose(overrides=()):
+    """The training config for `overrides` outside a Hydra run (the `armesh preprocess`
+    command): the paths Hydra would fill in point at the working directory."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import open_dict
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = hydra_compose("train", overrides=list(overrides))
+    with open_dict(cfg):
+        cfg.paths.root = str(Path.cwd())
+        cfg.paths.output = str(Path.cwd())
+    return cfg
+
+
+def _value(node, key: str):
+    """node[key], `???` where a mandatory value is not set (also when reached through an
+    interpolation, as the fine-tunes' `${pretrained}`)."""
+    from omegaconf.errors import InterpolationToMissingValueError, MissingMandatoryValue
+
+    try:
+        return node[key]
+    except (MissingMandatoryValue, InterpolationToMissingValueError):
+        return "???"
+
+
+def _path_problem(key: str, value, what: str, example: str, kind: str) -> str | None:
+    hint = f"expected {what}, e.g. {key}={example}"
+    if value is None or str(value) in ("", "???"):
+        return f"{key} is not set: {hint}"
+    path = Path(str(value)).expanduser()
+    if not path.exists():
+        return f"{key}={value}: no such {kind}; {hint}"
+    if kind != "file or folder" and path.is_dir() != (kind == "folder"):
+        return f"{key}={value}: not a {kind}; {hint}"
+    return None
+
+
+def check_data_path(cfg) -> None:
+    """Stop with one line (DataError) when the source needs a path that is not set or
+    does not exist; reads no data."""
+    from armesh.data.sources import DataError
+
+    source = cfg.data.source
+    if "path" not in source.keys():
+        return
+    expected = DATA_PATHS.get(source.get("_target_"), OTHER_DATA_PATH)
+    problem = _path_problem("data.source.path", _value(source, "path"), *expected)
+    if problem:
+        raise DataError(problem)
+
+
+def check_pretrained(cfg) -> None:
+    """Stop with one line (CheckpointError) when a fine-tune's module.pretrained is not
+    set or does not exist; null (train from scratch) passes."""
+    from armesh.model.checkpoint import CheckpointError
+
+    value = _value(cfg.module, "pretrained")
+    if value is None:
+        return
+    problem = _path_problem("module.pretrained", value, *PRETRAINED)
+    if problem:
+        raise CheckpointError(problem)
 
 
 def build_datamodule(cfg):
+    """The datamodule of `cfg.data` (its `_target_`); checks the data path first."""
     import hydra
+
+    check_data_path(cfg)
+    return hydra.utils.instantiate(cfg.data, cache_root=cfg.paths.cache, seed=cfg.seed)
+
+
+def checkpoint_info(cfg, datamodule):
+    """The checkpoint contract of a prepared datamodule's cache and `cfg.model`."""
     from omegaconf import OmegaConf
 
-    from armesh.data.datamodule import ARMeshDataModule
-    from armesh.data.preprocess import PreprocessSettings
+    from armesh.model.checkpoint import CheckpointInfo
 
-    data = cfg.data
-    source_cfg = OmegaConf.to_container(data.source, resolve=True)
-    settings = PreprocessSettings(
-        source=source_cfg, categories=list(data.categories), penalties=tuple(data.penalties),
-        n_augment=data.n_augment, val_fraction=data.val_fraction, vocab_size=data.vocab_size,
-        max_tokens=data.max_tokens, conditional=data.conditional, seed=cfg.seed)
-
-    def source():  # data.categories both filters the shapes and numbers the category tokens
-        return hydra.utils.instantiate(data.source, categories=list(data.categories))
-
-    return ARMeshDataModule(source, settings, cache_root=cfg.paths.cache, context=data.context,
-                            rows_per_batch=data.rows_per_batch, num_workers=data.num_workers,
-                            categories=data.filter_categories,
-                            preprocess_workers=data.preprocess_workers, seed=cfg.seed)
+    meta = datamodule.meta
+    settings = meta["settings"]
+    model = {**OmegaConf.to_container(cfg.model, resolve=True),
+             "vocab_size": meta["vocab_size"], "compile": cfg.compile}
+    tokenizer_json = (datamodule.directory / "tokenizer.json").read_text(encoding="utf-8")
+    return CheckpointInfo(
+        model=model, tokenizer_json=tokenizer_json,
+        tokenizer_sha256=meta["tokenizer_sha256"], penalties=settings["penalties"],
+        categories=settings["categories"], conditional=settings["conditional"],
+        n_categories=meta["n_categories"], cache_key=meta["key"],
+        cache_dir=str(datamodule.directory))
 
 
 def train(cfg):
     import hydra
     import lightning as L
-    from omegaconf import OmegaConf
 
-    from armesh.model.module import ARMeshLM
-
-    L.seed_everything(cfg.seed, workers=True)
     datamodule = build_datamodule(cfg)
+    check_pretrained(cfg)  # before the preprocessing, which can take hours
+    L.seed_everything(cfg.seed, workers=True)
     datamodule.prepare_data()
     datamodule.setup("fit")
-    meta = datamodule.meta
-    model_cfg = {**OmegaConf.to_container(cfg.model, resolve=True),
-                 "vocab_size": meta["vocab_size"], "compile": cfg.compile}
-    module_cfg = OmegaConf.to_container(cfg.module, resolve=True)
-    lit = ARMeshLM(model=model_cfg, **module_cfg,
-                   tokenizer=str(datamodule.directory / "tokenizer.json"),
-                   data_info={"cache": str(datamodule.directory), "key": meta["key"],
-                              "tokenizer_sha256": meta["tokenizer_sha256"],
-                              "penalties": meta["settings"]["penalties"],
-                              "categories": meta["settings"]["categories"],
-                              "conditional": meta["settings"]["conditional"],
-                              "n_categories": meta["n_categories"]})
+    # a partial: the contract is an object, which Hydra would merge into the config
+    lit = hydra.utils.instantiate(cfg.module, _partial_=True)(info=checkpoint_info(cfg, datamodule))
     logger = hydra.utils.instantiate(cfg.logger) if cfg.get("logger") else False
     callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     trainer = hydra.utils.instantiate(cfg.trainer, logger=logger or False, callbacks=callbacks)
     ckpt = cfg.ckpt_path
     if ckpt == "last":  # the newest last.ckpt of an earlier run of this task
-        runs = sorted(Path(cfg.paths.root, "outputs", cfg.task_name).glob("*/checkpoints/last.ckpt"),
-                      key=lambda p: p.stat().st_mtime)
+        runs = Path(cfg.paths.root, "outputs", cfg.task_name).glob("*/checkpoints/last.ckpt")
+        runs = sorted(runs, key=lambda p: p.stat().st_mtime)
         ckpt = str(runs[-1]) if runs else None
     trainer.fit(lit, datamodule=datamodule, ckpt_path=ckpt)
     if logger and type(logger).__name__ == "WandbLogger":
@@ -78,13 +155,16 @@ def train(cfg):
 def main():
     import hydra
 
-    from armesh.data.sources import DataError
-
     @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
     def _main(cfg):
+        # imported here: `--cfg job` prints the config without loading torch
+        from armesh.data.sources import DataError
+        from armesh.model.checkpoint import CheckpointError
+
         try:
             value = train(cfg)
-        except DataError as exc:
+        except (DataError, CheckpointError) as exc:
+            # SystemExit passes Hydra's job runner, so a multirun stops the same way
             raise SystemExit(f"armesh.train: error: {exc}") from None
         return None if value is None else float(value)
 

@@ -14,12 +14,12 @@ def cmd_refine(args):
 
     from armesh.apps.refine import refine_file
     from armesh.cli.model import sample_settings
-    from armesh.generate.sampler import load_checkpoint, resolve_category
-    from armesh.geometry.gslim import GSlimSettings
+    from armesh.generate.sampler import resolve_category
+    from armesh.model.checkpoint import load_checkpoint
 
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
     category, n_categories = resolve_category(args.category, info)
-    penalties = info.get("penalties") or GSlimSettings().penalties  # as in training
+    penalties = info.penalties  # as in training
     with tqdm(total=args.n, desc="refinements", unit="shape", disable=args.quiet) as bar:
         result = refine_file(args.coarse, model, tokenizer, args.output, args.n,
                              sample_settings(args, max_vertices=args.max_vertices),

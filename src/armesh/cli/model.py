@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from armesh.cli.common import CLIError, add_sampling_options
 from armesh.cli.common import ratios as parse_ratios
 
 
 def cmd_preprocess(args):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import open_dict
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
-    from armesh.data.preprocess import preprocess, read_meta
-    from armesh.train import CONF_DIR, build_datamodule
+    from armesh.data.preprocess import read_meta
+    from armesh.train import build_datamodule, compose
 
     try:
         index, count = (int(x) for x in args.shard.split("/"))
@@ -21,22 +19,13 @@ def cmd_preprocess(args):
             raise ValueError
     except ValueError:
         raise CLIError(f"--shard must be i/n with 0 <= i < n, got {args.shard!r}") from None
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
     overrides = ([f"+experiment={args.experiment}"] if args.experiment else []) + args.overrides
     try:
-        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-            cfg = compose("train", overrides=overrides)
-        with open_dict(cfg):
-            cfg.paths.root = str(Path.cwd())
-            cfg.paths.cache = args.cache or str(Path.cwd() / "data" / "cache")
-            cfg.paths.output = str(Path.cwd())
-        datamodule = build_datamodule(cfg)
-        shapes = datamodule.source()
-        out = preprocess(shapes, cfg.paths.cache, datamodule.settings,
-                         workers=args.workers or cfg.data.preprocess_workers,
-                         shard=(index, count), progress=not args.quiet)
+        cfg = compose(overrides)
+        if args.cache:
+            cfg.paths.cache = args.cache
+        out = build_datamodule(cfg).build_cache(workers=args.workers, shard=(index, count),
+                                                progress=not args.quiet)
     except (HydraException, OmegaConfBaseException) as exc:
         raise CLIError(f"config: {str(exc).splitlines()[0]}") from None
     meta = read_meta(out)
@@ -60,8 +49,9 @@ def sample_settings(args, **overrides):
 def cmd_generate(args):
     from tqdm import tqdm
 
-    from armesh.generate.sampler import load_checkpoint, resolve_category, sample
+    from armesh.generate.sampler import resolve_category, sample
     from armesh.generate.writer import stop_counts, write_samples
+    from armesh.model.checkpoint import load_checkpoint
 
     ratios = parse_ratios(args.ratios)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)

@@ -23,7 +23,8 @@ try:
 except ImportError:  # the data code itself does not need Lightning
     L = None
 
-from armesh.data.preprocess import ShardError, verify_shards
+from armesh.data.preprocess import (PreprocessSettings, ShardError, cache_dir, preprocess,
+                                    verify_shards)
 from armesh.data.sources import DataError
 
 __all__ = ["TokenShards", "pack_rows", "decoded_shapes", "ARMeshDataModule"]
@@ -152,28 +153,45 @@ _Base = L.LightningDataModule if L is not None else object
 
 
 class ARMeshDataModule(_Base):
-    """Builds (or reuses) the token cache, then streams packed batches."""
+    """Builds (or reuses) the token cache, then streams packed batches.
 
-    def __init__(self, source, preprocess_settings, cache_root="data/cache", context=4096,
-                 rows_per_batch=4, num_workers=0, categories=None, preprocess_workers=1,
-                 seed=0):
+    `source` is a Hydra config of a data source (`_target_` and arguments): it is part
+    of the cache key and is instantiated, with `categories`, only when the shapes are
+    needed, since reading a big collection is slow and a valid cache makes it needless.
+    `categories` lists every category (the category tokens follow its order);
+    `filter_categories` keeps only some of them for training. `settings` are the other
+    `PreprocessSettings` fields (penalties, n_augment, vocab_size, ...)."""
+
+    def __init__(self, source: dict, categories=("chair", "table", "bench", "lamp"),
+                 filter_categories=None, context=4096, rows_per_batch=4, num_workers=0,
+                 preprocess_workers=1, cache_root="data/cache", seed=0, **settings):
         super().__init__()
-        self.source, self.settings = source, preprocess_settings
+        self.settings = PreprocessSettings(source=dict(source), categories=list(categories),
+                                           seed=seed, **settings)
         self.cache_root, self.context, self.rows = cache_root, context, rows_per_batch
-        self.num_workers, self.categories = num_workers, categories
+        self.num_workers, self.filter_categories = num_workers, filter_categories
         self.preprocess_workers, self.seed = preprocess_workers, seed
         self.directory = None
         self.meta = None
 
-    def prepare_data(self):
-        from armesh.data.preprocess import preprocess
+    def shapes(self):
+        """The source's shapes, a generator: nothing is read before it is iterated."""
+        from hydra.utils import instantiate
 
-        self.directory = preprocess(self.source(), self.cache_root, self.settings,
-                                    workers=self.preprocess_workers)
+        return instantiate(self.settings.source, categories=list(self.settings.categories))
+
+    def build_cache(self, workers: int | None = None, shard: tuple = (0, 1),
+                    progress: bool = True) -> Path:
+        """Build (or reuse) the token cache; returns its folder. With `shard=(i, n)` only
+        part i of n of the GSlim work is done (job arrays)."""
+        return preprocess(self.shapes(), self.cache_root, self.settings,
+                          workers=workers or self.preprocess_workers, shard=shard,
+                          progress=progress)
+
+    def prepare_data(self):
+        self.directory = self.build_cache()
 
     def setup(self, stage=None):
-        from armesh.data.preprocess import cache_dir
-
         self.directory = cache_dir(self.cache_root, self.settings)
         try:
             self.meta = verify_shards(self.directory)
@@ -188,7 +206,7 @@ class ARMeshDataModule(_Base):
         return self.meta["vocab_size"]
 
     def _loader(self, split, shuffle):
-        shards = TokenShards(self.directory, split, self.categories, shuffle=shuffle,
+        shards = TokenShards(self.directory, split, self.filter_categories, shuffle=shuffle,
                              seed=self.seed)
         if self.trainer is not None:
             shards.set_epoch(self.trainer.current_epoch)

@@ -140,11 +140,16 @@ def _write_unit(path: Path, unit_data: dict) -> None:
                  splits=np.array(unit_data["splits"]))
 
 
+def _unflatten(flat: np.ndarray, lengths: np.ndarray) -> list:
+    """The arrays of `lengths` rows each that `flat` concatenates."""
+    return np.split(flat, np.cumsum(lengths)[:-1]) if len(lengths) else []
+
+
 def _read_unit(path: Path):
     try:
         with np.load(path) as z:
-            tokens = np.split(z["tokens"], np.cumsum(z["lengths"])[:-1]) if len(z["lengths"]) else []
-            bounds = np.split(z["bounds"], np.cumsum(z["n_bounds"])[:-1]) if len(z["n_bounds"]) else []
+            tokens = _unflatten(z["tokens"], z["lengths"])
+            bounds = _unflatten(z["bounds"], z["n_bounds"])
             return list(zip(tokens, bounds, z["names"].tolist(), z["categories"].tolist(),
                             z["splits"].tolist()))
     except (OSError, ValueError, KeyError, zlib.error) as exc:

@@ -23,20 +23,18 @@ Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
 
 from __future__ import annotations
 
-import tempfile
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import torch
 
 from armesh.tokens.grammar import Grammar
 from armesh.tokens.kindmask import NO_LIMIT, KindMask
 from armesh.geometry.psc import PSC
+from armesh.model.checkpoint import CheckpointInfo
 from armesh.tokens.layout import BOS, CATEGORY0, EOS
 
-__all__ = ["SampleSettings", "Sample", "sample", "load_checkpoint", "resolve_category",
-           "token_budget"]
+__all__ = ["SampleSettings", "Sample", "sample", "resolve_category", "token_budget"]
 
 SHORTLIST = 16  # draws per sequence and step before the exact fallback
 MAX_PATTERNS = 4096  # kind-mask patterns kept on the device (4096 x 16k vocab: 64 MB)
@@ -76,41 +74,13 @@ class Sample:
     info: dict = field(default_factory=dict)
 
 
-def load_checkpoint(path, device="cpu"):
-    """(model, tokenizer, data_info) from a training checkpoint."""
-    from armesh.tokens.bpe import BPETokenizer
-    from armesh.model.network import GPT, GPTConfig
-
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{path}: no such checkpoint")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-        hparams = checkpoint["hyper_parameters"]
-        model = GPT(GPTConfig(**hparams["model"]))
-        state = {k[len("model."):]: v for k, v in checkpoint["state_dict"].items()
-                 if k.startswith("model.")}
-        model.load_state_dict(state)
-    except (KeyError, RuntimeError, EOFError, OSError) as exc:
-        raise ValueError(f"{path}: not an armesh checkpoint ({type(exc).__name__}: {exc})") from None
-    tokenizer_json = checkpoint.get("armesh_tokenizer_json")
-    if tokenizer_json is None:
-        tokenizer = BPETokenizer.load(hparams["tokenizer"])
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
-            file = Path(tmp) / "tokenizer.json"
-            file.write_text(tokenizer_json)
-            tokenizer = BPETokenizer.load(file)
-    return model.to(device).eval(), tokenizer, hparams.get("data_info") or {}
-
-
-def resolve_category(name: str | None, data_info: dict) -> tuple[int | None, int]:
+def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None, int]:
     """(category index or None, number of categories) for a category name of a checkpoint
-    (its `data_info`); no name: the first category of a conditional model."""
-    n_categories = int(data_info.get("n_categories", 0))
+    (its `CheckpointInfo`); no name: the first category of a conditional model."""
+    n_categories = info.n_categories
     if name is None:
         return (0 if n_categories else None), n_categories
-    names = list(data_info.get("categories", []))
+    names = info.categories
     if not n_categories or name not in names:
         raise ValueError(f"--category {name!r}: the model knows "
                          f"{names if n_categories else 'no categories (unconditional)'}")

@@ -9,6 +9,7 @@ import lightning as L
 import torch
 import torch.nn.functional as F
 
+from armesh.model.checkpoint import CheckpointInfo, load_weights, save_info
 from armesh.model.network import GPT, GPTConfig, maybe_compile
 
 __all__ = ["ARMeshLM", "warmup_cosine"]
@@ -23,32 +24,27 @@ def warmup_cosine(step: int, warmup: int, total: int, min_ratio: float) -> float
 
 
 class ARMeshLM(L.LightningModule):
-    def __init__(self, model: dict, lr: float = 1e-4, weight_decay: float = 0.1,
+    """`info` is the checkpoint contract (model config, tokenizer, data settings) that
+    every checkpoint of this module carries; `pretrained` a checkpoint whose weights
+    start fine-tuning."""
+
+    def __init__(self, info: CheckpointInfo, lr: float = 1e-4, weight_decay: float = 0.1,
                  betas=(0.9, 0.95), warmup_steps: int = 1000, total_steps: int = 100_000,
-                 min_lr_ratio: float = 0.1, grad_clip: float = 1.0, pretrained: str | None = None,
-                 tokenizer: str | None = None, data_info: dict | None = None):
+                 min_lr_ratio: float = 0.1, grad_clip: float = 1.0, pretrained: str | None = None):
         super().__init__()
-        # everything needed to sample later travels in the checkpoint's hyperparameters
-        self.save_hyperparameters()
-        config = GPTConfig(**model)
+        # the contract travels as its own checkpoint entry, not among the hyperparameters
+        self.save_hyperparameters(ignore=["info"])
+        self.info = info
+        config = GPTConfig(**info.model)
         self.model = GPT(config)
+        if pretrained:
+            load_weights(self.model, pretrained)
         # kept outside the module tree so checkpoints hold the plain model's keys
         self._compiled = [maybe_compile(self.model, config)]
-        if pretrained:
-            state = torch.load(pretrained, map_location="cpu", weights_only=False)["state_dict"]
-            missing, unexpected = self.load_state_dict(state, strict=False)
-            if unexpected or [m for m in missing if not m.startswith("model.")]:
-                raise ValueError(f"{pretrained}: checkpoint does not fit the model "
-                                 f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
         self._tick, self._tokens = None, 0
 
     def on_save_checkpoint(self, checkpoint):
-        # the tokenizer travels inside the checkpoint, so sampling needs no cache folder
-        path = self.hparams.get("tokenizer")
-        if path:
-            from pathlib import Path
-
-            checkpoint["armesh_tokenizer_json"] = Path(path).read_text()
+        save_info(checkpoint, self.info)
 
     def forward(self, idx, doc_ids=None):
         return self.model(idx, doc_ids=doc_ids)

@@ -132,7 +132,8 @@ def backend_unavailable(backend: str, device: torch.device, dtype: torch.dtype) 
                 "(a newer torch) or the flash-attn package (flash_attn_varlen_func)"
             )
         if dtype not in (torch.float16, torch.bfloat16):
-            return f"attention='varlen' needs fp16 or bf16 activations (got {dtype}); use autocast_context()"
+            return (f"attention='varlen' needs fp16 or bf16 activations (got {dtype}); "
+                    "use autocast_context()")
         return None
     raise ValueError(f"unknown attention backend {backend!r}; expected one of {BACKENDS}")
 
@@ -286,7 +287,8 @@ def attention(
 # rotary position embeddings
 
 
-def rope_cos_sin(positions: torch.Tensor, inv_freq: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def rope_cos_sin(positions: torch.Tensor,
+                 inv_freq: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """cos and sin of position x frequency, (B, 1, T, D/2) each, in fp32.
 
     Computed per call from explicit positions (rather than sliced from a table) because
@@ -334,7 +336,8 @@ class KVCache:
     def max_len(self) -> int:
         return self.k.shape[3]
 
-    def update(self, layer: int, k: torch.Tensor, v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def update(self, layer: int, k: torch.Tensor,
+               v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Write the new tokens' k, v (B, H, T, D) for `layer` at the current length and
         return all keys and values so far, (B, H, length + T, D). The length itself moves
         on only in `advance`, once every layer has written."""
@@ -440,7 +443,8 @@ class GPT(nn.Module):
             self.lm_head.weight = self.transformer.wte.weight
 
         head_dim = cfg.n_embd // cfg.n_head
-        inv_freq = 1.0 / (cfg.rope_base ** (torch.arange(0, head_dim, 2, dtype=torch.float32) / head_dim))
+        exponents = torch.arange(0, head_dim, 2, dtype=torch.float32) / head_dim
+        inv_freq = 1.0 / (cfg.rope_base ** exponents)
         self.register_buffer("inv_freq", inv_freq, persistent=False)  # (D/2,), rebuilt from cfg
 
         self.apply(self._init_weights)
@@ -465,7 +469,8 @@ class GPT(nn.Module):
             n -= self.transformer.wte.weight.numel()
         return n
 
-    def new_cache(self, batch_size: int, max_len: int | None = None, device=None, dtype=None) -> KVCache:
+    def new_cache(self, batch_size: int, max_len: int | None = None, device=None,
+                  dtype=None) -> KVCache:
         """An empty KV cache for `batch_size` aligned sequences of up to `max_len` tokens.
         dtype defaults to the autocast dtype when autocast is on, else the weights' dtype,
         i.e. the dtype the keys and values will be computed in."""
@@ -475,7 +480,8 @@ class GPT(nn.Module):
             dtype = _compute_dtype(device, w.dtype)
         cfg = self.cfg
         max_len = cfg.max_seq_len if max_len is None else max_len
-        return KVCache(cfg.n_layer, batch_size, cfg.n_head, max_len, cfg.n_embd // cfg.n_head, device, dtype)
+        return KVCache(cfg.n_layer, batch_size, cfg.n_head, max_len, cfg.n_embd // cfg.n_head,
+                       device, dtype)
 
     def forward(
         self,
@@ -496,7 +502,8 @@ class GPT(nn.Module):
         cache_len = None
         if kv_cache is not None:
             if doc_ids is not None:
-                raise ValueError("doc_ids cannot be combined with a KV cache (one document per row)")
+                raise ValueError("doc_ids cannot be combined with a KV cache "
+                                 "(one document per row)")
             if kv_cache.batch_size != B:
                 raise ValueError(f"KV cache holds {kv_cache.batch_size} rows, input has {B}")
             if kv_cache.length + T > kv_cache.max_len:
@@ -505,7 +512,8 @@ class GPT(nn.Module):
         elif T > self.cfg.max_seq_len:
             raise ValueError(f"sequence of {T} tokens exceeds max_seq_len={self.cfg.max_seq_len}")
 
-        backend = resolve_backend(self.cfg.attention, device, _compute_dtype(device, self.transformer.wte.weight.dtype))
+        dtype = _compute_dtype(device, self.transformer.wte.weight.dtype)
+        backend = resolve_backend(self.cfg.attention, device, dtype)
         mask = build_attention_mask(backend, doc_ids, T, cache_len, device)
 
         if positions is None:

@@ -261,26 +261,36 @@ class BPETokenizer:
     def load(cls, path) -> "BPETokenizer":
         path = Path(path)
         try:
-            meta = json.loads(path.read_text(encoding="utf-8"))
+            text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise BPEError(f"{path}: no such tokenizer file") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError) as exc:
             raise BPEError(f"{path}: not a readable tokenizer file ({exc})") from None
+        return cls.from_json(text, origin=str(path))
+
+    @classmethod
+    def from_json(cls, text: str, origin: str = "tokenizer JSON") -> "BPETokenizer":
+        """The tokenizer of a `to_json` text (a file's or one embedded in a checkpoint);
+        errors start with `origin`."""
+        try:
+            meta = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise BPEError(f"{origin}: not a readable tokenizer file ({exc})") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise BPEError(f"{path}: not an {FORMAT} file")
+            raise BPEError(f"{origin}: not an {FORMAT} file")
         if meta.get("version") != FORMAT_VERSION:
-            raise BPEError(f"{path}: version {meta.get('version')} is not supported "
+            raise BPEError(f"{origin}: version {meta.get('version')} is not supported "
                            f"(expected {FORMAT_VERSION})")
         if meta.get("base_offset") != BASE_OFFSET or meta.get("separator") != SEPARATOR:
-            raise BPEError(f"{path}: base offset or separator differ from this version's")
+            raise BPEError(f"{origin}: base offset or separator differ from this version's")
         try:
             tok = Tokenizer.from_str(json.dumps(meta["tokenizer"]))
             out = cls(tok, bool(meta["cross_splits"]), int(meta["n_categories"]))
         except BPEError as exc:
-            raise BPEError(f"{path}: {exc}") from None
+            raise BPEError(f"{origin}: {exc}") from None
         except Exception as exc:  # tokenizers raises plain Exception on bad JSON
-            raise BPEError(f"{path}: corrupt tokenizer ({exc})") from None
+            raise BPEError(f"{origin}: corrupt tokenizer ({exc})") from None
         if out.vocab_size != meta.get("vocab_size"):
-            raise BPEError(f"{path}: vocab_size {meta.get('vocab_size')} does not match "
+            raise BPEError(f"{origin}: vocab_size {meta.get('vocab_size')} does not match "
                            f"the tokenizer ({out.vocab_size})")
         return out
