@@ -75,6 +75,7 @@ def tiny_checkpoint(tmp_path_factory):
          "trainer.max_steps=2", "trainer.val_check_interval=1", "trainer.limit_val_batches=1",
          "callbacks.checkpoint.every_n_train_steps=1", "data.source.n_per_category=2",
          "data.vocab_size=700", "data.n_augment=0", f"paths.cache={base / 'cache'}",
+         "callbacks.sample_at_end.n_samples=2", "callbacks.sample_at_end.max_tokens=48",
          "trainer.enable_progress_bar=false"],
         cwd=run, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -202,3 +202,30 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     assert code != 0 and "chair" in err and "Traceback" not in err
     code, _, err = run_cli("generate", tmp_path / "none.ckpt", "-n", "1", "-o", samples)
     assert code != 0 and "none.ckpt" in err and "Traceback" not in err
+
+
+def test_generate_every_category_and_evaluate_novelty(tmp_path, tiny_checkpoint):
+    import json as _json
+
+    from armesh.model.checkpoint import read_checkpoint
+
+    samples = tmp_path / "samples"
+    code, out, err = run_cli("generate", tiny_checkpoint, "-n", "5", "-o", samples,
+                             "--max-vertices", "10", "--min-vertices", "10", "-q")
+    assert code == 0, err
+    summary = _json.loads((samples / "samples.json").read_text())
+    assert [d["category"] for d in summary] == ["chair", "chair", "table", "bench", "lamp"]
+    cache = read_checkpoint(tiny_checkpoint)[1].cache_dir
+    code, out, err = run_cli("evaluate", samples, "--reference", "procedural:5000:1",
+                             "--train", cache, "--no-fid", "--points", "256", "--ratios", "1")
+    assert code == 0, err
+    novelty = _json.loads((samples / "evaluation.json").read_text())["novelty"]
+    shares = novelty["training shapes"]
+    assert shares["n_samples"] == 5 and shares["n_heldout"] == 4
+    assert 0 <= shares["near_pct"] <= 100 and 0 <= shares["copies_pct"] <= 100
+    assert len(shares["per_sample"]) == 5
+    assert all("#" in d["nearest"] for d in shares["per_sample"])  # cache names: shape#copy
+    assert "## Novelty" in (samples / "evaluation.md").read_text()
+    assert (samples / "novelty.png").exists() and (samples / "nearest_training.png").exists()
+    code, _, err = run_cli("evaluate", samples, "--reference", "procedural:x", "--no-fid")
+    assert code == 2 and "procedural:SEED:N" in err and "Traceback" not in err

@@ -122,3 +122,30 @@ def test_datamodule_from_the_data_group_reads_its_source_lazily(tmp_path):
     lamps = sum(1 for _ in TokenShards(module.directory, "train", categories=["lamp"],
                                        shuffle=False))
     assert 0 < len(docs[docs >= 0]) == lamps  # filter_categories
+
+
+def test_cache_bound_rules_out_no_sequence_and_originals_are_named(tmp_path):
+    """The bound in meta.json (what samplers use) accepts every sequence of the cache,
+    augmented copies included; decoded_records tells the originals apart."""
+    from armesh.data.datamodule import decoded_records
+    from armesh.data.preprocess import coordinate_bound
+    from armesh.tokens.bpe import BPETokenizer
+    from armesh.tokens.grammar import Grammar
+
+    out = preprocess(shapes(2), tmp_path, settings(n_augment=2, val_fraction=0.0),
+                     progress=False)
+    meta = read_meta(out)
+    assert meta["bound"] == coordinate_bound(2) < 0.53
+    tokenizer = BPETokenizer.load(out / "tokenizer.json")
+    sequences = list(TokenShards(out, "train", shuffle=False))
+    assert len(sequences) == 8 * 3
+    for ids in sequences:
+        grammar = Grammar(meta["n_categories"], bound=meta["bound"])
+        for token in tokenizer.decode(ids).tolist():
+            grammar.push(token)
+        assert grammar.done
+    records = decoded_records(out, "train")
+    originals = decoded_records(out, "train", originals=True)
+    assert len(records) == 24 and len(originals) == 8
+    assert all(r.name.endswith("#0") for r in originals)
+    assert {r.category for r in originals} == {"chair", "table", "bench", "lamp"}

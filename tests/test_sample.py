@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -6,7 +8,7 @@ from armesh.tokens.bpe import BPETokenizer
 from armesh.data.procedural import generate
 from armesh.geometry.gslim import encode
 from armesh.model.network import GPT, GPTConfig
-from armesh.generate.sampler import SampleSettings, _filtered_scores, sample
+from armesh.generate.sampler import SampleSettings, filtered_scores, sample
 from armesh.tokens.layout import encode_psc, split_segments
 from armesh.tokens.decode import decode_tokens
 
@@ -79,9 +81,9 @@ def test_seeded_and_filters(tokenizer, untrained):
     b = sample(untrained, tokenizer, 8, settings, category=3, n_categories=4)
     assert [s.ids for s in a] == [s.ids for s in b]
     check(a, tokenizer)
-    scores = _filtered_scores(torch.tensor([[0.0, 1.0, 2.0, 3.0]]), SampleSettings(top_k=2))
+    scores = filtered_scores(torch.tensor([[0.0, 1.0, 2.0, 3.0]]), SampleSettings(top_k=2))
     assert torch.isinf(scores[0, :2]).all() and torch.isfinite(scores[0, 2:]).all()
-    scores = _filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]), SampleSettings(top_p=0.5))
+    scores = filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]), SampleSettings(top_p=0.5))
     assert torch.isfinite(scores).sum() == 1
 
 
@@ -172,3 +174,27 @@ def test_bounded_pattern_cache_gives_the_same_samples(tokenizer, untrained, monk
     monkeypatch.setattr(sampler, "MAX_PATTERNS", 12)
     b = sample(untrained, tokenizer, 8, settings, category=0, n_categories=4)
     assert [s.ids for s in a] == [s.ids for s in b]
+
+
+def test_bound_keeps_every_vertex_inside(tokenizer, untrained):
+    """An untrained model samples wild fp16 bytes; the bound keeps every level inside."""
+    settings = SampleSettings(max_tokens=300, batch_size=32, seed=4)
+    wild = sample(untrained, tokenizer, 32, settings, category=1, n_categories=4)
+    assert max(np.abs(s.psc.lod().vertices).max() for s in wild) > 1.0  # the test can fail
+    bounded = sample(untrained, tokenizer, 32, replace(settings, bound=0.52), category=1,
+                     n_categories=4)
+    check(bounded, tokenizer)
+    for s in bounded:
+        for state in s.psc.iter_lods():
+            assert np.abs(np.asarray(state.positions)).max() <= 0.52
+
+
+def test_sample_categories_in_equal_blocks(tokenizer, untrained):
+    from armesh.generate.sampler import category_counts, sample_categories
+
+    assert category_counts(10, 4) == [3, 3, 2, 2]
+    settings = SampleSettings(max_tokens=64, batch_size=8, seed=0)
+    samples = sample_categories(untrained, tokenizer, 10, settings, [0, 1, 2, 3], 4)
+    assert [s.category for s in samples] == [0, 0, 0, 1, 1, 1, 2, 2, 3, 3]
+    first = sample(untrained, tokenizer, 3, settings, category=0, n_categories=4)
+    assert [s.ids for s in samples[:3]] == [s.ids for s in first]  # block 0: the given seed

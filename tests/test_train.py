@@ -74,6 +74,9 @@ def compose_tiny(name, tmp_path, data_paths, overrides=(), logger="csv"):
         else:
             cfg.data.source.path = str(data_paths / "things")
         cfg.module.pretrained = None  # the fine-tunes' mandatory value
+        if "sample_at_end" in cfg.callbacks:  # a few short samples of the untrained model
+            cfg.callbacks.sample_at_end.n_samples = 4
+            cfg.callbacks.sample_at_end.max_tokens = 48
         cfg.hydra.runtime.output_dir = cfg.paths.output
     return cfg
 
@@ -229,3 +232,15 @@ def test_cfg_job_prints_the_config_with_mandatory_values_unset(name, tmp_path):
     proc = run_train(tmp_path, f"+experiment={name}", "--cfg", "job")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert f"task_name: {name}" in proc.stdout and "path: ???" in proc.stdout
+
+
+def test_demo_ends_with_samples_of_every_category(tmp_path, data_paths, capsys):
+    """The README's main job prints where its contact sheet is; one row per category."""
+    import json
+
+    train(real_steps(compose_tiny("demo", tmp_path, data_paths), 2))
+    out = tmp_path / "out" / "samples"
+    assert f"contact sheet: {out / 'contact_sheet.png'}" in capsys.readouterr().out
+    rows = json.loads((out / "samples.json").read_text())
+    assert [r["category"] for r in rows] == ["chair", "table", "bench", "lamp"]
+    assert (out / "contact_sheet.png").stat().st_size > 0

@@ -1,6 +1,10 @@
 # @package _global_
-# the README's main job: procedural furniture, a small model, minutes on a CPU
+# the README's main job: the paper's fitting experiment in miniature. A small model
+# learns a collection of 32 procedural shapes (8 per category, no augmentation) on a CPU
+# in minutes, then samples 32 shapes (8 per category) and writes their contact sheet.
+# It shows fitting, not generalization (+experiment=procedural_generalize does that).
 defaults:
+  - /callbacks@callbacks.sample_at_end: sample_at_end
   - override /data: procedural
   - override /model: small
   - override /trainer: cpu
@@ -9,15 +13,15 @@ defaults:
 task_name: demo
 data:
   source:
-    n_per_category: 60
-  n_augment: 1
+    n_per_category: 8
+  n_augment: 0
   vocab_size: 2048
   context: 2048
   max_tokens: 2048
 trainer:
-  max_steps: 300
+  max_steps: 700
   val_check_interval: 100
-  limit_val_batches: 4
+  limit_val_batches: 2
 module:
   lr: 1.0e-3
   warmup_steps: 20

@@ -1,11 +1,14 @@
-"""Lightning callback: sample during training and log the paper's metrics.
+"""Lightning callbacks: sample during training and log the paper's metrics
+(`SampleMetrics`); sample once training ends and write the samples (`SampleAtEnd`).
 
 Every `every_n_epochs` epochs, on rank zero, the model samples `n_samples` shapes with
-the constrained sampler, and COV / MMD / 1-NNA (Chamfer) against up to `n_reference`
-shapes of the validation split are logged per ratio of the splits (10/20/50/100% by
-default) as `val/cov_cd_pct_r050`, `val/mmd_cd_x1e3_r050`, `val/1nna_cd_pct_r050`, ...;
-a contact sheet of the full samples is written to the run folder and, with a wandb
-logger, logged as an image.
+the constrained sampler (shared equally among the categories, with `armesh generate`'s
+defaults: the checkpoint's coordinate bound, no filters), and COV / MMD / 1-NNA (Chamfer)
+against up to `n_reference` shapes of the validation split (all categories, as the
+samples) are logged per ratio of the splits (10/20/50/100% by default) as
+`val/cov_cd_pct_r050`, `val/mmd_cd_x1e3_r050`, `val/1nna_cd_pct_r050`, ...; a contact
+sheet of the full samples is written to the run folder and, with a wandb logger, logged
+as an image.
 """
 
 from __future__ import annotations
@@ -14,7 +17,24 @@ from pathlib import Path
 
 import lightning as L
 
-__all__ = ["SampleMetrics"]
+__all__ = ["SampleMetrics", "SampleAtEnd", "sample_module"]
+
+
+def sample_module(pl_module, n: int, seed: int = 0, **settings):
+    """`n` samples of a training module's model, shared equally among its categories,
+    with `armesh generate`'s defaults (the checkpoint's coordinate bound)."""
+    from armesh.generate.sampler import SampleSettings, resolve_categories, sample_categories
+
+    info = pl_module.info
+    categories, n_categories = resolve_categories(None, info)
+    settings = SampleSettings(seed=seed, batch_size=n, bound=info.bound, **settings)
+    was_training = pl_module.model.training
+    pl_module.model.eval()
+    try:
+        return sample_categories(pl_module.model, info.tokenizer(), n, settings, categories,
+                                 n_categories, device=pl_module.device)
+    finally:
+        pl_module.model.train(was_training)
 
 
 class SampleMetrics(L.Callback):
@@ -48,20 +68,9 @@ class SampleMetrics(L.Callback):
             return
         from armesh.eval.metrics import mmd_cov_1nna, sample_point_clouds
         from armesh.eval.render import contact_sheet, render, save_png
-        from armesh.generate.sampler import SampleSettings, sample
-
-        n_categories = pl_module.info.n_categories
-        tokenizer = pl_module.info.tokenizer()
-        settings = SampleSettings(max_vertices=self.max_vertices, max_tokens=self.max_tokens,
-                                  seed=self.seed, batch_size=self.n_samples)
-        was_training = pl_module.model.training
-        pl_module.model.eval()
-        try:
-            samples = sample(pl_module.model, tokenizer, self.n_samples, settings,
-                             category=0 if n_categories else None, n_categories=n_categories,
-                             device=pl_module.device)
-        finally:
-            pl_module.model.train(was_training)
+        info = pl_module.info
+        samples = sample_module(pl_module, self.n_samples, self.seed,
+                                max_vertices=self.max_vertices, max_tokens=self.max_tokens)
         metrics = {}
         for ratio in self.ratios:
             lods = [s.psc.lod(ratio=ratio) for s in samples]
@@ -71,10 +80,36 @@ class SampleMetrics(L.Callback):
             metrics[f"val/mmd_cd_x1e3_{tag}"] = result["mmd_cd_x1e3"]
             metrics[f"val/1nna_cd_pct_{tag}"] = result["1nna_cd_pct"]
         pl_module.log_dict(metrics, rank_zero_only=True)
+        names = [info.categories[s.category] if s.category is not None else "" for s in samples]
         sheet = contact_sheet([render(s.psc.lod(), size=128) for s in samples],
-                              columns=min(8, len(samples)))
+                              columns=min(8, len(samples)),
+                              labels=[f"{i} {name}" for i, name in enumerate(names)])
         folder = Path(self.output_dir or trainer.default_root_dir) / "samples"
         save_png(folder / f"epoch{trainer.current_epoch:04d}.png", sheet)
         logger = trainer.logger
         if logger is not None and type(logger).__name__ == "WandbLogger":
             logger.log_image(key="val/samples", images=[sheet])
+
+
+class SampleAtEnd(L.Callback):
+    """Once training ends (rank zero): `n_samples` samples, shared equally among the
+    categories, written by `armesh generate`'s writer into `output_dir` (PSCs, OBJs per
+    ratio, viewer pages, `contact_sheet.png` with a row per category); prints where."""
+
+    def __init__(self, output_dir: str, n_samples: int = 32, seed: int = 0,
+                 ratios=(0.1, 0.2, 0.5, 1.0), max_tokens: int | None = None):
+        self.output_dir, self.n_samples, self.seed = output_dir, n_samples, seed
+        self.ratios, self.max_tokens = tuple(ratios), max_tokens
+
+    def on_fit_end(self, trainer, pl_module):
+        if not trainer.is_global_zero or trainer.fast_dev_run:
+            return
+        from armesh.generate.writer import stop_counts, write_samples
+
+        samples = sample_module(pl_module, self.n_samples, self.seed, max_tokens=self.max_tokens)
+        summary = write_samples(samples, self.output_dir, self.ratios,
+                                category_names=pl_module.info.categories,
+                                sampling_meta={"checkpoint": "end of training",
+                                               "seed": self.seed})
+        print(f"{len(samples)} samples (stops: {stop_counts(summary)}) -> {self.output_dir}; "
+              f"contact sheet: {Path(self.output_dir) / 'contact_sheet.png'}", flush=True)

@@ -122,7 +122,7 @@ def checkpoint_info(cfg, datamodule):
         tokenizer_sha256=meta["tokenizer_sha256"], penalties=settings["penalties"],
         categories=settings["categories"], conditional=settings["conditional"],
         n_categories=meta["n_categories"], cache_key=meta["key"],
-        cache_dir=str(datamodule.directory))
+        cache_dir=str(datamodule.directory), bound=meta.get("bound"))
 
 
 def train(cfg):

@@ -96,7 +96,9 @@ def existing(path) -> Path:
 
 def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     """The options `generate` and `refine` share: category, filters, budget, run."""
-    p.add_argument("--category", help="category name (conditional models)")
+    p.add_argument("--category", help="category name of a conditional model (generate: or "
+                   "'all', the default: -n shared equally among the categories; refine: "
+                   "default the first)")
     p.add_argument("--temperature", type=float, default=1.0)
     p.add_argument("--top-k", type=int)
     p.add_argument("--top-p", type=float)

@@ -49,22 +49,22 @@ def sample_settings(args, **overrides):
 def cmd_generate(args):
     from tqdm import tqdm
 
-    from armesh.generate.sampler import resolve_category, sample
+    from armesh.generate.sampler import resolve_categories, sample_categories
     from armesh.generate.writer import stop_counts, write_samples
     from armesh.model.checkpoint import load_checkpoint
 
     ratios = parse_ratios(args.ratios)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
-    category, n_categories = resolve_category(args.category, info)
+    categories, n_categories = resolve_categories(args.category, info)
     settings = sample_settings(args, max_vertices=args.max_vertices,
                                min_vertices=args.min_vertices, stop_ratio=args.stop_ratio,
-                               expected_vertices=args.expected_vertices)
+                               expected_vertices=args.expected_vertices, bound=info.bound)
     with tqdm(total=args.n, desc="samples", unit="shape", disable=args.quiet) as bar:
-        samples = sample(model, tokenizer, args.n, settings, category=category,
-                         n_categories=n_categories, device=args.device, progress=bar)
-    summary = write_samples(samples, args.output, ratios, pictures=not args.no_render,
-                            sampling_meta={"checkpoint": str(args.checkpoint), "seed": args.seed,
-                                           "category": args.category})
+        samples = sample_categories(model, tokenizer, args.n, settings, categories,
+                                    n_categories, device=args.device, progress=bar)
+    summary = write_samples(samples, args.output, ratios, category_names=info.categories,
+                            pictures=not args.no_render,
+                            sampling_meta={"checkpoint": str(args.checkpoint), "seed": args.seed})
     print(f"{len(samples)} samples -> {args.output} (stops: {stop_counts(summary)})")
 
 
@@ -73,7 +73,7 @@ def cmd_evaluate(args):
 
     lines = write_report(args.samples, args.reference, args.output,
                          ratios=parse_ratios(args.ratios), points=args.points,
-                         fid=not args.no_fid)
+                         fid=not args.no_fid, train=args.train)
     print("\n".join(lines))
 
 
@@ -105,7 +105,11 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("evaluate", help="COV / MMD / 1-NNA (and FID / KID) of samples")
     p.add_argument("samples", metavar="SAMPLES_DIR")
     p.add_argument("--reference", required=True, metavar="DATA",
-                   help="a folder of meshes or PSC files, or a token cache (its val split)")
+                   help="a folder of meshes or PSC files, a token cache (its val split), or "
+                   "procedural:SEED:N (N shapes per category, generated)")
+    p.add_argument("--train", metavar="DATA",
+                   help="the training shapes (as --reference; a cache's train split): adds "
+                   "novelty, each sample's distance to its nearest training shape")
     p.add_argument("--ratios", default="0.1,0.2,0.5,1.0")
     p.add_argument("--points", type=int, default=2048)
     p.add_argument("--no-fid", action="store_true")

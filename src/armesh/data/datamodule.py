@@ -23,8 +23,8 @@ try:
 except ImportError:  # the data code itself does not need Lightning
     L = None
 
-from armesh.data.preprocess import (PreprocessSettings, ShardError, cache_dir, preprocess,
-                                    verify_shards)
+from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, ShardError, cache_dir,
+                                    preprocess, verify_shards)
 from armesh.data.sources import DataError
 
 __all__ = ["TokenShards", "pack_rows", "decoded_shapes", "ARMeshDataModule"]
@@ -58,7 +58,9 @@ class TokenShards(IterableDataset):
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
-    def samples(self):
+    def samples(self, with_info: bool = False):
+        """The id sequences of this reader's part, or (ids, info) pairs with the sample's
+        json (name `shape#copy`, copy 0 the original; category)."""
         import webdataset as wds
 
         reader, readers = _reader_id()
@@ -74,7 +76,7 @@ class TokenShards(IterableDataset):
             info = sample["json"]
             if self.categories is not None and info["category"] not in self.categories:
                 continue
-            yield sample["ids.npy"]
+            yield (sample["ids.npy"], info) if with_info else sample["ids.npy"]
 
     def __iter__(self):
         if not self.shuffle:
@@ -91,18 +93,30 @@ class TokenShards(IterableDataset):
         yield from buffer
 
 
-def decoded_shapes(directory, split="val", limit: int | None = None) -> list:
-    """The complexes a cache's sequences decode to (references for the metrics)."""
+def decoded_records(directory, split="val", limit: int | None = None,
+                    originals: bool = False) -> list:
+    """`Shape`s (name, category, complex) that a cache's sequences decode to, in shard
+    order; `originals` keeps the unaugmented copies only (names ending in `#0`)."""
     from itertools import islice
 
+    from armesh.data.sources import Shape
     from armesh.tokens.bpe import BPETokenizer
     from armesh.tokens.decode import decode_tokens
 
     directory = Path(directory)
     meta = verify_shards(directory)
     tokenizer = BPETokenizer.load(directory / "tokenizer.json")
-    sequences = islice(TokenShards(directory, split, shuffle=False), limit)
-    return [decode_tokens(tokenizer.decode(ids), meta["n_categories"]).lod() for ids in sequences]
+    records = TokenShards(directory, split, shuffle=False).samples(with_info=True)
+    if originals:
+        records = (r for r in records if r[1]["name"].endswith(ORIGINAL_SUFFIX))
+    return [Shape(info["name"], info["category"],
+                  decode_tokens(tokenizer.decode(ids), meta["n_categories"]).lod())
+            for ids, info in islice(records, limit)]
+
+
+def decoded_shapes(directory, split="val", limit: int | None = None) -> list:
+    """The complexes a cache's sequences decode to (references for the metrics)."""
+    return [shape.complex for shape in decoded_records(directory, split, limit)]
 
 
 def pack_rows(sequences, context: int, rows: int):

@@ -76,6 +76,8 @@ def cache_dir(root, settings: PreprocessSettings) -> Path:
     return Path(root) / settings.key()
 
 
+COPY_SEPARATOR = "#"  # sample names are shape#copy; copy 0 is the unaugmented shape
+ORIGINAL_SUFFIX = f"{COPY_SEPARATOR}0"
 AUGMENT_SHIFT = 0.02  # the largest per-axis shift of an augmented copy
 FP16_MARGIN = 1e-3  # above the fp16 decoding error of any vertex (2.6e-4 measured)
 
@@ -121,7 +123,7 @@ def _encode_unit(job):
             seq, segments = encode_psc(encode(copy, gslim), category=cat)
             tokens.append(seq)
             bounds.append(np.asarray(segments, dtype=np.int64))
-            names.append(f"{name}#{k}")
+            names.append(f"{name}{COPY_SEPARATOR}{k}")
             categories.append(category)
             splits.append(split)
     return unit, dict(tokens=tokens, bounds=bounds, names=names, categories=categories,
@@ -258,7 +260,8 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
             "tokenizer_sha256": bpe.sha256,
             "vocab_size": bpe.vocab_size, "n_categories": len(settings.categories)
             if settings.conditional else 0, "counts": counts, "dropped_too_long": dropped,
-            "longest_sequence": longest, "shards": shards}
+            "longest_sequence": longest, "bound": coordinate_bound(settings.n_augment),
+            "shards": shards}
     with atomic_write(out / "meta.json", "w") as f:
         json.dump(meta, f, indent=1)
     return out

@@ -1,6 +1,7 @@
 """The evaluation report of `armesh evaluate`: samples at several ratios against
-reference shapes (COV / MMD / 1-NNA on Chamfer, FID / KID on renders), as Markdown and
-JSON beside links to each sample's level-of-detail viewer."""
+reference shapes (COV / MMD / 1-NNA on Chamfer, FID / KID on renders) and, given the
+training shapes, novelty (near the data / copies, `armesh.eval.novelty`), as Markdown
+and JSON beside links to each sample's level-of-detail viewer."""
 
 from __future__ import annotations
 
@@ -10,28 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.geometry.io import MESH_SUFFIXES, atomic_write, load
-from armesh.geometry.psc import PSC, is_psc_path, psc_stem
+from armesh.eval.shapesets import load_shapes
+from armesh.geometry.io import atomic_write
+from armesh.geometry.psc import PSC, psc_stem
 
 
 class ReportError(ValueError):
-    """Missing or empty sample or reference inputs."""
-
-
-def reference_complexes(path) -> list:
-    """Reference shapes: a folder of meshes / PSC files, or a token cache (val split)."""
-    path = Path(path)
-    if not path.exists():
-        raise ReportError(f"{path}: no such file or folder")
-    if (path / "meta.json").exists():  # a preprocessing cache: decode its val sequences
-        from armesh.data.datamodule import decoded_shapes
-
-        return decoded_shapes(path, "val")
-    files = sorted(p for p in path.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
-                   or is_psc_path(p))
-    if not files:
-        raise ReportError(f"{path}: no meshes or PSC files")
-    return [PSC.load(f).lod() if is_psc_path(f) else load(f)[0] for f in files]
+    """Missing or empty sample inputs."""
 
 
 def sample_files(folder) -> list[Path]:
@@ -102,21 +88,29 @@ def _relative(path: Path, start: Path) -> str:
 
 
 def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0),
-                 points: int = 2048, fid: bool = True) -> list[str]:
-    """Evaluate the samples in `samples_dir` against `reference`; writes
-    `evaluation.md` / `evaluation.json` into `out` (default: `samples_dir`) and returns
-    the Markdown lines."""
+                 points: int = 2048, fid: bool = True, train=None) -> list[str]:
+    """Evaluate the samples in `samples_dir` against the shape set `reference` (val split
+    of a cache) and, with `train`, their novelty; writes `evaluation.md` /
+    `evaluation.json` (and `novelty.png`, `nearest_training.png`) into `out` (default:
+    `samples_dir`) and returns the Markdown lines."""
     files = sample_files(samples_dir)
     pscs = [PSC.load(f) for f in files]
-    references = reference_complexes(reference)
-    rows, note = evaluate(pscs, references, ratios, points=points, fid=fid)
+    references = load_shapes(reference, "val")
+    rows, note = evaluate(pscs, [r.complex for r in references], ratios, points=points, fid=fid)
     lines = table_lines(rows, note, len(pscs), len(references))
     out = Path(out or samples_dir)
+    result = {"rows": rows, "note": note}
+    if train is not None:
+        from armesh.eval.novelty import novelty_section
+
+        section, result["novelty"] = novelty_section(pscs, references, train, out,
+                                                     points=points)
+        lines += [""] + section
     viewers = [_relative(viewer_for(f, psc, out), out) for f, psc in zip(files, pscs)]
     lines += ["", "Samples (level-of-detail viewers): "
               + ", ".join(f"[{psc_stem(f)}]({v})" for f, v in zip(files, viewers))]
     with atomic_write(out / "evaluation.md", "w") as f:
         f.write("\n".join(lines) + "\n")
     with atomic_write(out / "evaluation.json", "w") as f:
-        json.dump({"rows": rows, "note": note, "viewers": viewers}, f, indent=1, default=float)
+        json.dump({**result, "viewers": viewers}, f, indent=1, default=float)
     return lines

@@ -24,7 +24,7 @@ Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 
@@ -52,6 +52,7 @@ class SampleSettings:
     expected_vertices: int | None = None  # e.g. the training shapes' mean vertex count
     seed: int = 0
     batch_size: int = 64
+    bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
 
     def __post_init__(self):
         if self.temperature <= 0:
@@ -87,12 +88,39 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
     return names.index(name), n_categories
 
 
+def resolve_categories(name: str | None, info: CheckpointInfo) -> tuple[list, int]:
+    """(category indices to sample, number of categories): every category of a
+    conditional model for no name or "all", [None] for an unconditional one."""
+    if name in (None, "all"):
+        return (list(range(info.n_categories)) or [None]), info.n_categories
+    category, n_categories = resolve_category(name, info)
+    return [category], n_categories
+
+
+def category_counts(n: int, n_groups: int) -> list[int]:
+    """`n` split into `n_groups` near-equal blocks (the first blocks take the rest)."""
+    return [n // n_groups + (g < n % n_groups) for g in range(n_groups)]
+
+
+def sample_categories(model, tokenizer, n: int, settings: SampleSettings, categories,
+                      n_categories: int, device="cpu", progress=None) -> list[Sample]:
+    """`n` shapes shared equally among `categories`, in blocks (all of the first
+    category, then the next); block g uses seed settings.seed + g."""
+    out = []
+    for g, (category, k) in enumerate(zip(categories, category_counts(n, len(categories)))):
+        if k:
+            out += sample(model, tokenizer, k, replace(settings, seed=settings.seed + g),
+                          category=category, n_categories=n_categories, device=device,
+                          progress=progress)
+    return out
+
+
 def token_budget(model, settings: SampleSettings) -> int:
     """Model tokens per sequence, BOS included: settings.max_tokens within the context."""
     return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
 
 
-def _filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
+def filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
     """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
     scores = logits.float()
     if settings.temperature != 1.0:
@@ -112,8 +140,8 @@ class _Row:
     """One sequence being sampled: its grammar, its tokens, its last split boundary."""
 
     def __init__(self, n_categories, category, tokenizer, min_vertices=0, prompt=(),
-                 pin_prompt=False):
-        self.grammar = Grammar(n_categories)
+                 pin_prompt=False, bound=None):
+        self.grammar = Grammar(n_categories, bound=bound)
         self.ids = [tokenizer.bos_id]
         self.grammar.push(BOS)
         if category is not None:
@@ -169,7 +197,7 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
     out = []
     for start in range(0, n, settings.batch_size):
         rows = [_Row(n_categories, category, tokenizer, settings.min_vertices, prompt,
-                     pin_prompt)
+                     pin_prompt, settings.bound)
                 for _ in range(min(settings.batch_size, n - start))]
         out += _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                              start, timing if timing is not None else {}, masks)
@@ -194,7 +222,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         # on the device: kind mask, filters, SHORTLIST draws per row for the whole batch;
         # only the draws travel to the host
         logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
-        scores = _filtered_scores(logits, settings)
+        scores = filtered_scores(logits, settings)
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
                                   generator=generator).cpu().tolist()
         step = []

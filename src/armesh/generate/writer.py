@@ -12,21 +12,23 @@ from armesh.geometry.io import atomic_write, save
 STOPS = ("eos", "vertices", "budget")
 
 
-def write_samples(samples, out, ratios, *, sampling_meta: dict | None = None,
+def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dict | None = None,
                   pictures: bool = True) -> list[dict]:
-    """Write `samples` (from `armesh.generate.sampler.sample`) into `out`; returns one
-    summary row per sample (also saved as `samples.json`)."""
+    """Write `samples` (from `armesh.generate.sampler`) into `out`; returns one summary
+    row per sample (also saved as `samples.json`). `category_names` names the samples'
+    category indices; the contact sheet has one row per category."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary, images = [], []
     for i, s in enumerate(samples):
         stem = out / f"sample_{i:03d}"
-        s.psc.meta["sampling"] = {**(sampling_meta or {}), "stop": s.stop}
+        category = None if s.category is None else category_names[s.category]
+        s.psc.meta["sampling"] = {**(sampling_meta or {}), "category": category, "stop": s.stop}
         s.psc.save(f"{stem}.psc.jsonl")
         for r in ratios:
             save(f"{stem}_r{round(r * 100):03d}.obj", s.psc.lod(ratio=r))
         write_viewer(s.psc, f"{stem}.html", title=f"sample {i}")
-        summary.append({"sample": i, "stop": s.stop, "tokens": len(s.ids),
+        summary.append({"sample": i, "category": category, "stop": s.stop, "tokens": len(s.ids),
                         "vertices": s.psc.n_vertices, "triangles": s.psc.lod().n_triangles,
                         "viewer": f"{stem.name}.html"})
         if pictures:
@@ -35,8 +37,8 @@ def write_samples(samples, out, ratios, *, sampling_meta: dict | None = None,
         from armesh.eval.render import contact_sheet, save_png
 
         save_png(out / "contact_sheet.png",
-                 contact_sheet(images, columns=min(8, len(images)),
-                               labels=[f"{d['sample']}: {d['vertices']} v" for d in summary]))
+                 contact_sheet(images, columns=sheet_columns(summary),
+                               labels=[sheet_label(d) for d in summary]))
     with atomic_write(out / "samples.json", "w") as f:
         json.dump(summary, f, indent=1)
     write_index(out / "index.html", [(f"sample {d['sample']}: {d['vertices']} vertices",
@@ -51,6 +53,19 @@ def _write_pictures(psc, stem: Path, ratios):
     save_png(f"{stem}.png", image)
     save_png(f"{stem}_lods.png", lod_strip([psc.lod(ratio=r) for r in ratios], size=160))
     return image
+
+
+def sheet_columns(summary, most: int = 8) -> int:
+    """One row per category when the samples come in category blocks, else `most`."""
+    per_category = {}
+    for d in summary:
+        per_category[d["category"]] = per_category.get(d["category"], 0) + 1
+    return max(per_category.values()) if len(per_category) > 1 else min(most, len(summary))
+
+
+def sheet_label(row: dict) -> str:
+    name = f" {row['category']}" if row["category"] else ""
+    return f"{row['sample']}{name}: {row['vertices']} v"
 
 
 def stop_counts(summary) -> str:

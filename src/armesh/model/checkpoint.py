@@ -40,6 +40,9 @@ class CheckpointInfo:
     n_categories: int  # category tokens after BOS; 0 for an unconditional model
     cache_key: str
     cache_dir: str
+    # |coordinate| of every training vertex, decoded; samplers keep generated vertices
+    # inside it (None: checkpoints from before the bound, sampled unbounded)
+    bound: float | None = None
 
     def __post_init__(self):
         self.penalties = tuple(self.penalties)

@@ -1,0 +1,171 @@
+"""Novelty: is a sample a new shape, or a copy of a training shape?
+
+Each sample's Chamfer distance to its nearest training shape is compared with the same
+distance for held-out shapes of the data's own distribution: a sample nearer to the
+training set than the held-out median is "near the data" (as plausible as real new
+shapes are), one nearer than the held-out 10th percentile is a "copy" (a model that
+memorizes gives about 100% copies, one that generalizes about 10%)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from armesh.eval.metrics import chamfer_matrix
+
+NEAR_PERCENTILE = 50
+COPY_PERCENTILE = 10
+
+
+@dataclass
+class Novelty:
+    sample_distance: np.ndarray  # per sample: Chamfer to its nearest training shape
+    sample_nearest: np.ndarray  # per sample: index of that training shape
+    heldout_distance: np.ndarray  # per held-out shape: Chamfer to its nearest training shape
+    near_threshold: float  # the held-out median
+    copy_threshold: float  # the held-out 10th percentile
+
+    @property
+    def near_pct(self) -> float:
+        return float((self.sample_distance < self.near_threshold).mean() * 100)
+
+    @property
+    def copies_pct(self) -> float:
+        return float((self.sample_distance < self.copy_threshold).mean() * 100)
+
+    def summary(self) -> dict:
+        return {"near_pct": self.near_pct, "copies_pct": self.copies_pct,
+                "near_threshold_x1e3": self.near_threshold * 1e3,
+                "copy_threshold_x1e3": self.copy_threshold * 1e3,
+                "sample_median_x1e3": float(np.median(self.sample_distance) * 1e3),
+                "n_samples": len(self.sample_distance),
+                "n_heldout": len(self.heldout_distance)}
+
+
+def novelty(sample_clouds, heldout_clouds, train_clouds) -> Novelty:
+    """Distances to the nearest training cloud, for samples and held-out shapes."""
+    d_s = chamfer_matrix(sample_clouds, train_clouds).numpy()
+    d_h = chamfer_matrix(heldout_clouds, train_clouds).numpy().min(axis=1)
+    return Novelty(d_s.min(axis=1), d_s.argmin(axis=1), d_h,
+                   float(np.percentile(d_h, NEAR_PERCENTILE)),
+                   float(np.percentile(d_h, COPY_PERCENTILE)))
+
+
+def histogram_image(nov: Novelty, width: int = 640, height: int = 320, bins: int = 30):
+    """(H, W, 3) uint8: histograms of log10 distance to the nearest training shape,
+    samples (blue) over held-out shapes (grey), the two thresholds as lines."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    logs_s = np.log10(np.maximum(nov.sample_distance, 1e-12))
+    logs_h = np.log10(np.maximum(nov.heldout_distance, 1e-12))
+    lo, hi = min(logs_s.min(), logs_h.min()), max(logs_s.max(), logs_h.max())
+    edges = np.linspace(lo, hi + 1e-9, bins + 1)
+    share_s = np.histogram(logs_s, edges)[0] / len(logs_s)
+    share_h = np.histogram(logs_h, edges)[0] / len(logs_h)
+    left, right, top, bottom = 50, 10, 30, 40
+    plot_w, plot_h = width - left - right, height - top - bottom
+    top_share = max(share_s.max(), share_h.max(), 1e-9)
+    image = Image.new("RGB", (width, height), "white")
+    draw = ImageDraw.Draw(image)
+    font = ImageFont.load_default()
+
+    def x_of(value):
+        return left + (value - edges[0]) / (edges[-1] - edges[0]) * plot_w
+
+    bar = plot_w / bins
+    for share, colour, inset in ((share_h, (170, 170, 170), 0), (share_s, (40, 90, 200), bar / 4)):
+        for i, s in enumerate(share):
+            if s > 0:
+                x0 = left + i * bar + inset
+                draw.rectangle([x0, top + plot_h * (1 - s / top_share), x0 + bar - 2 * inset - 1,
+                                top + plot_h], fill=colour)
+    for value, name in ((nov.copy_threshold, "copy (p10)"), (nov.near_threshold, "near (p50)")):
+        x = x_of(np.log10(max(value, 1e-12)))
+        draw.line([x, top, x, top + plot_h], fill=(200, 40, 40), width=2)
+        draw.text((x + 3, top + 2), name, fill=(200, 40, 40), font=font)
+    draw.line([left, top + plot_h, left + plot_w, top + plot_h], fill="black")
+    for value in np.linspace(edges[0], edges[-1], 5):
+        draw.text((x_of(value) - 12, top + plot_h + 4), f"{10 ** value:.0e}", fill="black",
+                  font=font)
+    draw.text((left, height - 16), "Chamfer distance to the nearest training shape (log)",
+              fill="black", font=font)
+    draw.text((left, 8), f"samples (blue): {nov.near_pct:.0f}% near, {nov.copies_pct:.0f}% "
+              f"copies; held-out shapes (grey)", fill="black", font=font)
+    return np.asarray(image)
+
+
+def sample_category(psc) -> str | None:
+    """The category `armesh generate` recorded in a sample's PSC header."""
+    return (psc.meta.get("sampling") or {}).get("category")
+
+
+def share_rows(nov: Novelty, categories) -> list[dict]:
+    """Near / copies shares pooled and per sample category (thresholds always pooled)."""
+    categories = np.asarray([c or "-" for c in categories], dtype=object)
+    groups = [("all", np.ones(len(categories), bool))]
+    if len(set(categories)) > 1:
+        groups += [(c, categories == c) for c in sorted(set(categories))]
+    d = nov.sample_distance
+    return [{"group": name, "n": int(keep.sum()),
+             "near_pct": float((d[keep] < nov.near_threshold).mean() * 100),
+             "copies_pct": float((d[keep] < nov.copy_threshold).mean() * 100),
+             "median_x1e3": float(np.median(d[keep]) * 1e3)} for name, keep in groups]
+
+
+def novelty_section(pscs, references, train_spec, out, *, points: int = 2048):
+    """Markdown lines and JSON of the samples' novelty against the training shapes of
+    `train_spec` (a shape set, see `armesh.eval.shapesets`), with the references as the
+    held-out baseline; writes `novelty.png` and `nearest_training.png` into `out`."""
+    from armesh.eval.metrics import sample_point_clouds
+    from armesh.eval.render import save_png
+    from armesh.eval.shapesets import is_cache, load_shapes
+
+    originals = load_shapes(train_spec, "train", originals=True)
+    sample_clouds = sample_point_clouds([p.lod() for p in pscs], n=points)
+    heldout_clouds = sample_point_clouds([r.complex for r in references], n=points, seed=1)
+    train_clouds = sample_point_clouds([s.complex for s in originals], n=points, seed=2)
+    sets = {"training shapes": (originals, novelty(sample_clouds, heldout_clouds, train_clouds))}
+    if is_cache(train_spec):  # augmented copies too: a copy of a copy is a copy
+        everything = load_shapes(train_spec, "train")
+        if len(everything) > len(originals):
+            clouds = sample_point_clouds([s.complex for s in everything], n=points, seed=3)
+            sets["every training sequence"] = (everything,
+                                               novelty(sample_clouds, heldout_clouds, clouds))
+    categories = [sample_category(p) for p in pscs]
+    lines = ["## Novelty (full samples, Chamfer to the nearest training shape)", "",
+             f"Held-out baseline: the {len(references)} references. A sample is near the data "
+             "below the held-out median distance to the training set, a copy below its 10th "
+             "percentile (thresholds pooled over all categories).", "",
+             "| against | samples | near % | copies % | median x1e3 | held-out median x1e3 "
+             "| held-out p10 x1e3 |", "|---|---|---|---|---|---|---|"]
+    result = {}
+    for name, (shapes, nov) in sets.items():
+        rows = share_rows(nov, categories)
+        for row in rows:
+            lines.append(f"| {name} ({len(shapes)}), {row['group']} | {row['n']} | "
+                         f"{row['near_pct']:.1f} | {row['copies_pct']:.1f} | "
+                         f"{row['median_x1e3']:.2f} | {nov.near_threshold * 1e3:.2f} | "
+                         f"{nov.copy_threshold * 1e3:.2f} |")
+        result[name] = {**nov.summary(), "rows": rows, "per_sample": [
+            {"distance": float(d), "nearest": shapes[j].name}
+            for d, j in zip(nov.sample_distance, nov.sample_nearest)]}
+    shapes, nov = sets["training shapes"]
+    save_png(Path(out) / "novelty.png", histogram_image(nov))
+    save_png(Path(out) / "nearest_training.png", pairs_image(pscs, shapes, nov, categories))
+    lines += ["", "![novelty](novelty.png)", "",
+              "Each sample beside its nearest training shape: "
+              "[nearest_training.png](nearest_training.png)"]
+    return lines, result
+
+
+def pairs_image(pscs, shapes, nov: Novelty, categories, size: int = 128, pairs_per_row: int = 4):
+    """A sheet of (sample, nearest training shape) pairs, labelled with the distance."""
+    from armesh.eval.render import contact_sheet, render
+
+    images, labels = [], []
+    for i, (psc, j, d) in enumerate(zip(pscs, nov.sample_nearest, nov.sample_distance)):
+        images += [render(psc.lod(), size=size), render(shapes[j].complex, size=size)]
+        labels += [f"{i} {categories[i] or ''} {d * 1e3:.2f}", f"nearest: {shapes[j].name}"]
+    return contact_sheet(images, columns=2 * pairs_per_row, labels=labels)

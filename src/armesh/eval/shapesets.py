@@ -1,0 +1,69 @@
+"""Sets of shapes to compare samples with, named by one string (`armesh evaluate
+--reference` / `--train`):
+
+- a folder of meshes or PSC files (category: the first subfolder, if any);
+- a token cache (a folder with `meta.json`): its val split as references, its train
+  split as training shapes (unaugmented copies, or every sequence);
+- `procedural:SEED:N`: N procedural shapes per category, seeds SEED .. SEED + N - 1,
+  generated on the fly (held-out shapes need no files: pick seeds above the training
+  set's, e.g. `procedural:100000:16`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from armesh.data.sources import Shape
+from armesh.geometry.io import MESH_SUFFIXES, load
+from armesh.geometry.psc import PSC, is_psc_path, psc_stem
+
+PROCEDURAL = "procedural:"
+
+
+class ShapeSetError(ValueError):
+    """A shape set that names nothing readable."""
+
+
+def is_cache(path) -> bool:
+    return (Path(path) / "meta.json").exists()
+
+
+def load_shapes(spec, split: str = "val", originals: bool = False) -> list[Shape]:
+    """The shapes `spec` names; `split` and `originals` apply to token caches."""
+    spec = str(spec)
+    if spec.startswith(PROCEDURAL):
+        return _procedural(spec)
+    path = Path(spec)
+    if not path.exists():
+        raise ShapeSetError(f"{path}: no such file or folder")
+    if is_cache(path):
+        from armesh.data.datamodule import decoded_records
+
+        shapes = decoded_records(path, split, originals=originals)
+        if not shapes:
+            raise ShapeSetError(f"{path}: the cache's {split} split is empty")
+        return shapes
+    files = sorted(p for p in path.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
+                   or is_psc_path(p)) if path.is_dir() else [path]
+    if not files:
+        raise ShapeSetError(f"{path}: no meshes or PSC files")
+    return [Shape(psc_stem(f) if is_psc_path(f) else f.stem, _category(f, path),
+                  PSC.load(f).lod() if is_psc_path(f) else load(f)[0]) for f in files]
+
+
+def _category(file: Path, root: Path) -> str | None:
+    parts = file.relative_to(root).parts if file != root else ()
+    return parts[0] if len(parts) > 1 else None
+
+
+def _procedural(spec: str) -> list[Shape]:
+    from armesh.data.sources import procedural
+
+    try:
+        seed, n = (int(x) for x in spec[len(PROCEDURAL):].split(":"))
+        if seed < 0 or n < 1:
+            raise ValueError
+    except ValueError:
+        raise ShapeSetError(f"{spec!r}: expected procedural:SEED:N with SEED >= 0 and N >= 1 "
+                            "(N shapes per category)") from None
+    return list(procedural(n_per_category=n, seed=seed))

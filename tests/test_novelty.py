@@ -1,0 +1,81 @@
+"""Novelty (armesh.eval.novelty) and shape sets (armesh.eval.shapesets)."""
+
+import numpy as np
+import pytest
+
+from armesh.data.sources import procedural
+from armesh.eval.metrics import sample_point_clouds
+from armesh.eval.novelty import histogram_image, novelty, share_rows
+from armesh.eval.shapesets import ShapeSetError, load_shapes
+
+
+def clouds(seed, n=6):
+    return sample_point_clouds([s.complex for s in procedural(n, seed)], n=256, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def sets():
+    return {"train": clouds(0), "heldout": clouds(1000), "new": clouds(2000)}
+
+
+def test_copies_of_training_shapes_are_copies(sets):
+    train = sets["train"]
+    copies = train + np.random.default_rng(0).normal(0, 1e-4, train.shape).astype(np.float32)
+    nov = novelty(copies, sets["heldout"], train)
+    assert nov.copies_pct == 100 and nov.near_pct == 100
+    assert (nov.sample_nearest == np.arange(len(train))).all()
+
+
+def test_new_shapes_of_the_generator_are_near_but_rarely_copies(sets):
+    nov = novelty(sets["new"], sets["heldout"], sets["train"])
+    assert 20 <= nov.near_pct <= 80 and nov.copies_pct <= 35
+    assert nov.copy_threshold < nov.near_threshold
+
+
+def test_far_shapes_are_neither(sets):
+    far = sets["new"] * 3.0 + 5.0  # far from every training shape
+    nov = novelty(far, sets["heldout"], sets["train"])
+    assert nov.near_pct == 0 and nov.copies_pct == 0
+
+
+def test_share_rows_pool_and_split_by_category(sets):
+    nov = novelty(sets["new"], sets["heldout"], sets["train"])
+    categories = [s.category for s in procedural(6, 2000)]
+    rows = share_rows(nov, categories)
+    assert [r["group"] for r in rows] == ["all", "bench", "chair", "lamp", "table"]
+    assert rows[0]["n"] == 24 and sum(r["n"] for r in rows[1:]) == 24
+    pooled = np.mean([r["near_pct"] * r["n"] for r in rows[1:]]) * 4 / 24
+    assert pooled == pytest.approx(rows[0]["near_pct"])
+
+
+def test_histogram_is_a_picture(sets):
+    image = histogram_image(novelty(sets["new"], sets["heldout"], sets["train"]))
+    assert image.shape == (320, 640, 3) and image.dtype == np.uint8
+    assert (image != 255).any()
+
+
+def test_procedural_shape_sets():
+    shapes = load_shapes("procedural:100000:2")
+    assert [s.category for s in shapes] == ["chair"] * 2 + ["table"] * 2 + ["bench"] * 2 + \
+        ["lamp"] * 2
+    assert shapes[0].name == "chair_100000"
+    for bad in ("procedural:", "procedural:1", "procedural:-1:2", "procedural:0:0",
+                "procedural:a:b"):
+        with pytest.raises(ShapeSetError, match="procedural:SEED:N"):
+            load_shapes(bad)
+
+
+def test_folder_shape_sets_take_categories_from_subfolders(tmp_path):
+    from armesh.data.procedural import generate
+    from armesh.geometry.io import save
+
+    (tmp_path / "chair").mkdir()
+    save(tmp_path / "chair" / "a.obj", generate("chair", 0))
+    save(tmp_path / "loose.obj", generate("lamp", 0))
+    shapes = load_shapes(tmp_path)
+    assert [(s.name, s.category) for s in shapes] == [("a", "chair"), ("loose", None)]
+    with pytest.raises(ShapeSetError, match="no such"):
+        load_shapes(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ShapeSetError, match="no meshes"):
+        load_shapes(tmp_path / "empty")
