@@ -12,6 +12,11 @@ seed: 0
 ckpt_path: null          # a checkpoint to resume from ("last" resumes this run's last.ckpt)
 compile: false
 
+sampling:                # armesh generate / refine's defaults for this model (kept in its checkpoints)
+  temperature: 1.0
+  top_k: null
+  top_p: null
+
 module:
   _target_: armesh.model.module.ARMeshLM
   _convert_: all         # plain lists among the checkpoint's hyperparameters

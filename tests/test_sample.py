@@ -198,3 +198,16 @@ def test_sample_categories_in_equal_blocks(tokenizer, untrained):
     assert [s.category for s in samples] == [0, 0, 0, 1, 1, 1, 2, 2, 3, 3]
     first = sample(untrained, tokenizer, 3, settings, category=0, n_categories=4)
     assert [s.ids for s in samples[:3]] == [s.ids for s in first]  # block 0: the given seed
+
+
+def test_checkpoint_sampling_defaults_yield_to_given_options():
+    from armesh.generate.sampler import settings_for
+    from armesh.model.checkpoint import CheckpointInfo
+
+    info = CheckpointInfo(model={}, tokenizer_json="", tokenizer_sha256="", penalties=(0, 1, 1),
+                          categories=[], conditional=False, n_categories=0, cache_key="",
+                          cache_dir="", bound=0.5, sampling={"top_p": 0.9, "temperature": 0.8,
+                                                             "unknown": 1})
+    settings = settings_for(info, top_p=None, temperature=0.5, seed=3)
+    assert (settings.top_p, settings.temperature, settings.seed) == (0.9, 0.5, 3)
+    assert settings_for(info, top_p=0.7).top_p == 0.7

@@ -25,3 +25,5 @@ trainer:
 module:
   lr: 1.0e-3
   warmup_steps: 20
+sampling:
+  top_p: 0.9             # a fitted model is near-deterministic: the 10% tail only derails it

@@ -22,12 +22,12 @@ __all__ = ["SampleMetrics", "SampleAtEnd", "sample_module"]
 
 def sample_module(pl_module, n: int, seed: int = 0, **settings):
     """`n` samples of a training module's model, shared equally among its categories,
-    with `armesh generate`'s defaults (the checkpoint's coordinate bound)."""
-    from armesh.generate.sampler import SampleSettings, resolve_categories, sample_categories
+    with `armesh generate`'s defaults (the run's sampling settings and coordinate bound)."""
+    from armesh.generate.sampler import resolve_categories, sample_categories, settings_for
 
     info = pl_module.info
     categories, n_categories = resolve_categories(None, info)
-    settings = SampleSettings(seed=seed, batch_size=n, bound=info.bound, **settings)
+    settings = settings_for(info, seed=seed, batch_size=n, bound=info.bound, **settings)
     was_training = pl_module.model.training
     pl_module.model.eval()
     try:

@@ -122,7 +122,8 @@ def checkpoint_info(cfg, datamodule):
         tokenizer_sha256=meta["tokenizer_sha256"], penalties=settings["penalties"],
         categories=settings["categories"], conditional=settings["conditional"],
         n_categories=meta["n_categories"], cache_key=meta["key"],
-        cache_dir=str(datamodule.directory), bound=meta.get("bound"))
+        cache_dir=str(datamodule.directory), bound=meta.get("bound"),
+        sampling=OmegaConf.to_container(cfg.sampling, resolve=True) if "sampling" in cfg else {})
 
 
 def train(cfg):

@@ -22,8 +22,7 @@ def cmd_refine(args):
     penalties = info.penalties  # as in training
     with tqdm(total=args.n, desc="refinements", unit="shape", disable=args.quiet) as bar:
         result = refine_file(args.coarse, model, tokenizer, args.output, args.n,
-                             sample_settings(args, max_vertices=args.max_vertices,
-                                             bound=info.bound),
+                             sample_settings(args, info, max_vertices=args.max_vertices),
                              penalties=penalties, category=category,
                              n_categories=n_categories, ratio=args.ratio,
                              pin=not args.move_input, pictures=not args.no_render,

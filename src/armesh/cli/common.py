@@ -99,9 +99,10 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--category", help="category name of a conditional model (generate: or "
                    "'all', the default: -n shared equally among the categories; refine: "
                    "default the first)")
-    p.add_argument("--temperature", type=float, default=1.0)
-    p.add_argument("--top-k", type=int)
-    p.add_argument("--top-p", type=float)
+    p.add_argument("--temperature", type=float,
+                   help="default: the checkpoint's (its run's sampling.temperature), else 1")
+    p.add_argument("--top-k", type=int, help="default: the checkpoint's, else none")
+    p.add_argument("--top-p", type=float, help="default: the checkpoint's, else none")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)
     p.add_argument("--batch-size", type=int, default=batch_size)
     p.add_argument("--seed", type=int, default=0)

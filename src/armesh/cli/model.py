@@ -38,12 +38,13 @@ def cmd_preprocess(args):
           f"{meta['dropped_too_long']} dropped as longer than data.max_tokens")
 
 
-def sample_settings(args, **overrides):
-    from armesh.generate.sampler import SampleSettings
+def sample_settings(args, info, **overrides):
+    """The sampling options of `add_sampling_options` over the checkpoint's defaults."""
+    from armesh.generate.sampler import settings_for
 
-    return SampleSettings(**{"temperature": args.temperature, "top_k": args.top_k,
-                             "top_p": args.top_p, "max_tokens": args.max_tokens,
-                             "seed": args.seed, "batch_size": args.batch_size, **overrides})
+    return settings_for(info, temperature=args.temperature, top_k=args.top_k,
+                        top_p=args.top_p, max_tokens=args.max_tokens, seed=args.seed,
+                        batch_size=args.batch_size, bound=info.bound, **overrides)
 
 
 def cmd_generate(args):
@@ -56,9 +57,9 @@ def cmd_generate(args):
     ratios = parse_ratios(args.ratios)
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
     categories, n_categories = resolve_categories(args.category, info)
-    settings = sample_settings(args, max_vertices=args.max_vertices,
+    settings = sample_settings(args, info, max_vertices=args.max_vertices,
                                min_vertices=args.min_vertices, stop_ratio=args.stop_ratio,
-                               expected_vertices=args.expected_vertices, bound=info.bound)
+                               expected_vertices=args.expected_vertices)
     with tqdm(total=args.n, desc="samples", unit="shape", disable=args.quiet) as bar:
         samples = sample_categories(model, tokenizer, args.n, settings, categories,
                                     n_categories, device=args.device, progress=bar)

@@ -88,6 +88,16 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
     return names.index(name), n_categories
 
 
+SAMPLING_DEFAULTS = ("temperature", "top_k", "top_p")  # what a checkpoint may set
+
+
+def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
+    """Sampling settings for a checkpoint: what is `given` (None: not given), else the
+    checkpoint's sampling defaults, else SampleSettings' own."""
+    defaults = {k: v for k, v in (info.sampling or {}).items() if k in SAMPLING_DEFAULTS}
+    return SampleSettings(**{**defaults, **{k: v for k, v in given.items() if v is not None}})
+
+
 def resolve_categories(name: str | None, info: CheckpointInfo) -> tuple[list, int]:
     """(category indices to sample, number of categories): every category of a
     conditional model for no name or "all", [None] for an unconditional one."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import pickle
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import torch
@@ -43,6 +43,9 @@ class CheckpointInfo:
     # |coordinate| of every training vertex, decoded; samplers keep generated vertices
     # inside it (None: checkpoints from before the bound, sampled unbounded)
     bound: float | None = None
+    # the run's sampling defaults (temperature, top_k, top_p) for generate, refine and
+    # the sampling callbacks; options given on the command line win
+    sampling: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.penalties = tuple(self.penalties)
