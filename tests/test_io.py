@@ -192,3 +192,16 @@ def test_glb_through_trimesh(tmp_path, two_triangles):
     sc, _ = load(path, normalize=False)
     assert sc.n_triangles == 2 and np.allclose(np.sort(sc.vertices, 0),
                                                np.sort(two_triangles.vertices, 0), atol=1e-6)
+
+
+def test_atomic_write_gives_the_usual_permissions(tmp_path):
+    """Not mkstemp's 0600: outputs are readable as any file the user creates."""
+    import os
+
+    from armesh.geometry.io import atomic_write
+
+    umask = os.umask(0)
+    os.umask(umask)
+    with atomic_write(tmp_path / "out.txt") as f:
+        f.write("x")
+    assert (tmp_path / "out.txt").stat().st_mode & 0o777 == 0o666 & ~umask

@@ -74,9 +74,10 @@ def compose_tiny(name, tmp_path, data_paths, overrides=(), logger="csv"):
         else:
             cfg.data.source.path = str(data_paths / "things")
         cfg.module.pretrained = None  # the fine-tunes' mandatory value
-        if "sample_at_end" in cfg.callbacks:  # a few short samples of the untrained model
-            cfg.callbacks.sample_at_end.n_samples = 4
-            cfg.callbacks.sample_at_end.max_tokens = 48
+        for name in ("sample_at_end", "sample_metrics"):  # few, short samples: untrained
+            if name in cfg.callbacks:
+                cfg.callbacks[name].n_samples = 4
+                cfg.callbacks[name].max_tokens = 48
         cfg.hydra.runtime.output_dir = cfg.paths.output
     return cfg
 

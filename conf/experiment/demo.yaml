@@ -1,6 +1,6 @@
 # @package _global_
 # the README's main job: the paper's fitting experiment in miniature. A small model
-# learns a collection of 32 procedural shapes (8 per category, no augmentation) on a CPU
+# learns a collection of 24 procedural shapes (6 per category, no augmentation) on a CPU
 # in minutes, then samples 32 shapes (8 per category) and writes their contact sheet.
 # It shows fitting, not generalization (+experiment=procedural_generalize does that).
 defaults:
@@ -13,14 +13,14 @@ defaults:
 task_name: demo
 data:
   source:
-    n_per_category: 8
+    n_per_category: 6
   n_augment: 0
   vocab_size: 2048
   context: 2048
   max_tokens: 2048
 trainer:
-  max_steps: 700
-  val_check_interval: 100
+  max_steps: 550
+  val_check_interval: 150
   limit_val_batches: 2
 module:
   lr: 1.0e-3

@@ -15,6 +15,7 @@ import numpy as np
 
 from armesh.eval.metrics import chamfer_matrix
 
+DISTANCE_FLOOR = 1e-6  # Chamfer (squared) below this is a copy up to fp16 rounding
 NEAR_PERCENTILE = 50
 COPY_PERCENTILE = 10
 
@@ -58,8 +59,9 @@ def histogram_image(nov: Novelty, width: int = 640, height: int = 320, bins: int
     samples (blue) over held-out shapes (grey), the two thresholds as lines."""
     from PIL import Image, ImageDraw, ImageFont
 
-    logs_s = np.log10(np.maximum(nov.sample_distance, 1e-12))
-    logs_h = np.log10(np.maximum(nov.heldout_distance, 1e-12))
+    # exact copies have distance 0: they go into the first bin, at DISTANCE_FLOOR
+    logs_s = np.log10(np.maximum(nov.sample_distance, DISTANCE_FLOOR))
+    logs_h = np.log10(np.maximum(nov.heldout_distance, DISTANCE_FLOOR))
     lo, hi = min(logs_s.min(), logs_h.min()), max(logs_s.max(), logs_h.max())
     edges = np.linspace(lo, hi + 1e-9, bins + 1)
     share_s = np.histogram(logs_s, edges)[0] / len(logs_s)
@@ -81,13 +83,14 @@ def histogram_image(nov: Novelty, width: int = 640, height: int = 320, bins: int
                 x0 = left + i * bar + inset
                 draw.rectangle([x0, top + plot_h * (1 - s / top_share), x0 + bar - 2 * inset - 1,
                                 top + plot_h], fill=colour)
-    for value, name in ((nov.copy_threshold, "copy (p10)"), (nov.near_threshold, "near (p50)")):
-        x = x_of(np.log10(max(value, 1e-12)))
+    for row, (value, name) in enumerate(((nov.copy_threshold, "copy below (p10)"),
+                                         (nov.near_threshold, "near below (p50)"))):
+        x = x_of(np.log10(max(value, DISTANCE_FLOOR)))
         draw.line([x, top, x, top + plot_h], fill=(200, 40, 40), width=2)
-        draw.text((x + 3, top + 2), name, fill=(200, 40, 40), font=font)
+        draw.text((x + 3, top + 2 + 14 * row), name, fill=(200, 40, 40), font=font)
     draw.line([left, top + plot_h, left + plot_w, top + plot_h], fill="black")
     for value in np.linspace(edges[0], edges[-1], 5):
-        draw.text((x_of(value) - 12, top + plot_h + 4), f"{10 ** value:.0e}", fill="black",
+        draw.text((x_of(value) - 14, top + plot_h + 4), f"{10 ** value:.1e}", fill="black",
                   font=font)
     draw.text((left, height - 16), "Chamfer distance to the nearest training shape (log)",
               fill="black", font=font)

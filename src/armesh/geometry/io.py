@@ -54,6 +54,15 @@ class LoadReport:
 
 
 # ----------------------------------------------------------------- writing
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_CREATE_MODE = 0o666 & ~_umask()
+
+
 @contextlib.contextmanager
 def atomic_write(path, mode: str = "w"):
     """Write to a temporary file beside `path`, then rename: no partial output ever."""
@@ -63,6 +72,7 @@ def atomic_write(path, mode: str = "w"):
     try:
         with os.fdopen(fd, mode) as handle:
             yield handle
+        os.chmod(tmp, _CREATE_MODE)  # mkstemp makes 0600; outputs get the usual umask
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -1,0 +1,40 @@
+# @package _global_
+# Does the model make NEW furniture? Trains on 2,000 procedural shapes (500 per category,
+# seeds 0-499, one augmented copy each) and samples every category during training
+# (SampleMetrics against the val split) and 64 shapes at the end, to be evaluated against
+# held-out seeds with `armesh evaluate --reference procedural:100000:16 --train CACHE`.
+# Sized for <= 2 hours on 2 CPU cores; resumes from the newest last.ckpt of this task.
+# On a GPU: trainer=gpu model=paper (and more steps).
+defaults:
+  - /callbacks@callbacks.sample_metrics: sample_metrics
+  - /callbacks@callbacks.sample_at_end: sample_at_end
+  - override /data: procedural
+  - override /model: small
+  - override /trainer: cpu
+  - override /logger: csv
+
+task_name: procedural_generalize
+ckpt_path: last
+data:
+  source:
+    n_per_category: 500
+    seed: 0
+  n_augment: 1
+  vocab_size: 2048
+  context: 2048
+  max_tokens: 2048
+trainer:
+  max_steps: 9000
+  val_check_interval: 500
+  limit_val_batches: 8
+module:
+  lr: 1.0e-3
+  warmup_steps: 200
+callbacks:
+  sample_metrics:
+    n_samples: 16
+    n_reference: 64
+  sample_at_end:
+    n_samples: 64
+sampling:
+  top_p: 0.9             # fixed before the run (the demo's setting), never tuned on held-out shapes
