@@ -27,7 +27,7 @@ def sample_module(pl_module, n: int, seed: int = 0, **settings):
 
     info = pl_module.info
     categories, n_categories = resolve_categories(None, info)
-    settings = settings_for(info, seed=seed, batch_size=n, bound=info.bound, **settings)
+    settings = settings_for(info, seed=seed, batch_size=n, **settings)
     was_training = pl_module.model.training
     pl_module.model.eval()
     try:
@@ -68,6 +68,7 @@ class SampleMetrics(L.Callback):
             return
         from armesh.eval.metrics import mmd_cov_1nna, sample_point_clouds
         from armesh.eval.render import contact_sheet, render, save_png
+
         info = pl_module.info
         samples = sample_module(pl_module, self.n_samples, self.seed,
                                 max_vertices=self.max_vertices, max_tokens=self.max_tokens)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 EXIT_BAD_INPUT = 2
 
 
@@ -85,13 +83,6 @@ def ratios(text: str) -> list[float]:
     if not all(0 <= r <= 1 for r in values):
         raise CLIError("--ratios must lie in [0, 1]")
     return values
-
-
-def existing(path) -> Path:
-    path = Path(path)
-    if not path.exists():
-        raise CLIError(f"{path}: no such file or folder")
-    return path
 
 
 def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:

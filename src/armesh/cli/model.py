@@ -44,7 +44,7 @@ def sample_settings(args, info, **overrides):
 
     return settings_for(info, temperature=args.temperature, top_k=args.top_k,
                         top_p=args.top_p, max_tokens=args.max_tokens, seed=args.seed,
-                        batch_size=args.batch_size, bound=info.bound, **overrides)
+                        batch_size=args.batch_size, **overrides)
 
 
 def cmd_generate(args):

@@ -93,9 +93,10 @@ SAMPLING_DEFAULTS = ("temperature", "top_k", "top_p")  # what a checkpoint may s
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
     """Sampling settings for a checkpoint: what is `given` (None: not given), else the
-    checkpoint's sampling defaults, else SampleSettings' own."""
+    checkpoint's sampling defaults and coordinate bound, else SampleSettings' own."""
     defaults = {k: v for k, v in (info.sampling or {}).items() if k in SAMPLING_DEFAULTS}
-    return SampleSettings(**{**defaults, **{k: v for k, v in given.items() if v is not None}})
+    return SampleSettings(**{**defaults, "bound": info.bound,
+                             **{k: v for k, v in given.items() if v is not None}})
 
 
 def resolve_categories(name: str | None, info: CheckpointInfo) -> tuple[list, int]:
