@@ -1,6 +1,7 @@
 # python -m armesh.train [+experiment=NAME] [key=value ...]
 defaults:
   - data: procedural
+  - tokenizer: psc       # psc, face_order or bpt (sets data.tokenizer)
   - model: small
   - trainer: cpu
   - logger: wandb        # offline by default: no network needed

@@ -247,3 +247,29 @@ def test_demo_ends_with_samples_of_every_category(tmp_path, data_paths, capsys):
     rows = json.loads((out / "samples.json").read_text())
     assert [r["category"] for r in rows] == ["chair", "table", "bench", "lamp"]
     assert (out / "contact_sheet.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("kind", ["face_order", "bpt"])
+def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
+    """A face-order tokenizer through the cache, training, checkpoint, sampler and writer."""
+    import json
+
+    from armesh.model.checkpoint import load_checkpoint
+    from armesh.tokens.tokenizers import face_tokenizer_from_json
+
+    cfg = real_steps(compose_tiny("tokenization_table", tmp_path, data_paths,
+                                  [f"tokenizer={kind}"]), 2)
+    with open_dict(cfg):
+        cfg.callbacks.sample_at_end.max_tokens = 64
+    train(cfg)
+    model, tokenizer, info = load_checkpoint(tmp_path / "out" / "checkpoints" / "last.ckpt")
+    assert info.tokenizer_kind == kind and tokenizer.kind == kind
+    assert info.model["vocab_size"] == tokenizer.vocab_size and not info.conditional
+    rows = json.loads((tmp_path / "out" / "samples" / "samples.json").read_text())
+    assert len(rows) == 4 and all(r["category"] is None for r in rows)
+    for row in rows:
+        record = json.loads((tmp_path / "out" / "samples" /
+                             f"sample_{row['sample']:03d}.ids.json").read_text())
+        decoded = face_tokenizer_from_json(record["tokenizer_json"]).decode(record["ids"])
+        assert decoded.complex.n_triangles == row["triangles"]
+        assert (tmp_path / "out" / "samples" / f"sample_{row['sample']:03d}_r010.obj").exists()

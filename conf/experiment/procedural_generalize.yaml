@@ -25,7 +25,8 @@ data:
   max_tokens: 2048
 trainer:
   max_steps: 9000
-  val_check_interval: 500
+  val_check_interval: 1000
+  precision: bf16-mixed  # AMX/AVX512-BF16 CPUs: 1.2-1.7x the tokens/s of fp32, same losses
   limit_val_batches: 8
 module:
   lr: 1.0e-3

@@ -74,7 +74,7 @@ class SampleMetrics(L.Callback):
                                 max_vertices=self.max_vertices, max_tokens=self.max_tokens)
         metrics = {}
         for ratio in self.ratios:
-            lods = [s.psc.lod(ratio=ratio) for s in samples]
+            lods = [s.lod(ratio) for s in samples]
             result = mmd_cov_1nna(sample_point_clouds(lods, n=self.points), references)
             tag = f"r{round(ratio * 100):03d}"
             metrics[f"val/cov_cd_pct_{tag}"] = result["cov_cd_pct"]
@@ -82,7 +82,7 @@ class SampleMetrics(L.Callback):
             metrics[f"val/1nna_cd_pct_{tag}"] = result["1nna_cd_pct"]
         pl_module.log_dict(metrics, rank_zero_only=True)
         names = [info.categories[s.category] if s.category is not None else "" for s in samples]
-        sheet = contact_sheet([render(s.psc.lod(), size=128) for s in samples],
+        sheet = contact_sheet([render(s.lod(), size=128) for s in samples],
                               columns=min(8, len(samples)),
                               labels=[f"{i} {name}" for i, name in enumerate(names)])
         folder = Path(self.output_dir or trainer.default_root_dir) / "samples"

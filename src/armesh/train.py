@@ -123,7 +123,41 @@ def checkpoint_info(cfg, datamodule):
         categories=settings["categories"], conditional=settings["conditional"],
         n_categories=meta["n_categories"], cache_key=meta["key"],
         cache_dir=str(datamodule.directory), bound=meta.get("bound"),
-        sampling=OmegaConf.to_container(cfg.sampling, resolve=True) if "sampling" in cfg else {})
+        sampling=OmegaConf.to_container(cfg.sampling, resolve=True) if "sampling" in cfg else {},
+        tokenizer_kind=meta.get("tokenizer", "psc"))
+
+
+def sweep_subdir() -> str | None:
+    """This job's folder name inside a multirun's sweep folder; None outside a multirun."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized():
+        return None
+    config = HydraConfig.get()
+    return str(config.sweep.subdir) if config.mode == RunMode.MULTIRUN else None
+
+
+def last_checkpoint(cfg) -> str | None:
+    """The newest last.ckpt of an earlier run of this task and tokenizer: of a single run
+    (`outputs/<task>/*/`), or, in a multirun, of the same job of an earlier multirun
+    (`multirun/<task>/*/<subdir>/`: the subdir is the job number, or what the
+    experiment's hydra.sweep.subdir names), so a cut-off sweep continues job by job."""
+    from armesh.model.checkpoint import CheckpointError, read_checkpoint
+
+    root, subdir = Path(cfg.paths.root), sweep_subdir()
+    if subdir is None:
+        found = (root / "outputs" / cfg.task_name).glob("*/checkpoints/last.ckpt")
+    else:
+        found = (root / "multirun" / cfg.task_name).glob(f"*/{subdir}/checkpoints/last.ckpt")
+    for path in sorted(found, key=lambda p: p.stat().st_mtime, reverse=True):
+        try:
+            info = read_checkpoint(path)[1]
+        except CheckpointError:
+            continue  # a checkpoint cut off while being written
+        if info.tokenizer_kind == cfg.data.get("tokenizer", "psc"):
+            return str(path)
+    return None
 
 
 def train(cfg):
@@ -141,10 +175,10 @@ def train(cfg):
     callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     trainer = hydra.utils.instantiate(cfg.trainer, logger=logger or False, callbacks=callbacks)
     ckpt = cfg.ckpt_path
-    if ckpt == "last":  # the newest last.ckpt of an earlier run of this task
-        runs = Path(cfg.paths.root, "outputs", cfg.task_name).glob("*/checkpoints/last.ckpt")
-        runs = sorted(runs, key=lambda p: p.stat().st_mtime)
-        ckpt = str(runs[-1]) if runs else None
+    if ckpt == "last":
+        ckpt = last_checkpoint(cfg)
+        if ckpt:
+            print(f"armesh.train: resuming from {ckpt}", flush=True)
     trainer.fit(lit, datamodule=datamodule, ckpt_path=ckpt)
     if logger and type(logger).__name__ == "WandbLogger":
         import wandb

@@ -24,10 +24,11 @@ except ImportError:  # the data code itself does not need Lightning
     L = None
 
 from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, ShardError, cache_dir,
-                                    preprocess, verify_shards)
+                                    preprocess, read_meta, verify_shards)
 from armesh.data.sources import DataError
 
-__all__ = ["TokenShards", "pack_rows", "decoded_shapes", "ARMeshDataModule"]
+__all__ = ["TokenShards", "pack_rows", "decoded_records", "decoded_shapes", "cache_tokenizer",
+           "sequence_decoder", "ARMeshDataModule"]
 
 IGNORE = -100
 
@@ -100,18 +101,40 @@ def decoded_records(directory, split="val", limit: int | None = None,
     from itertools import islice
 
     from armesh.data.sources import Shape
-    from armesh.tokens.bpe import BPETokenizer
-    from armesh.tokens.decode import decode_tokens
 
     directory = Path(directory)
-    meta = verify_shards(directory)
-    tokenizer = BPETokenizer.load(directory / "tokenizer.json")
     records = TokenShards(directory, split, shuffle=False).samples(with_info=True)
     if originals:
         records = (r for r in records if r[1]["name"].endswith(ORIGINAL_SUFFIX))
-    return [Shape(info["name"], info["category"],
-                  decode_tokens(tokenizer.decode(ids), meta["n_categories"]).lod())
+    decode = sequence_decoder(directory)
+    return [Shape(info["name"], info["category"], decode(ids))
             for ids, info in islice(records, limit)]
+
+
+def cache_tokenizer(directory):
+    """The tokenizer of a cache (a BPETokenizer for psc caches, else a FaceTokenizer)."""
+    from armesh.tokens.tokenizers import tokenizer_from_json
+
+    directory = Path(directory)
+    meta = verify_shards(directory)
+    path = directory / "tokenizer.json"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ShardError(f"{path}: cannot read the tokenizer ({exc})") from None
+    return tokenizer_from_json(meta.get("tokenizer", "psc"), text, origin=str(path))
+
+
+def sequence_decoder(directory):
+    """ids -> SimplicialComplex for a cache's sequences, whatever its tokenizer."""
+    from armesh.tokens.decode import decode_tokens
+    from armesh.tokens.faces import FaceTokenizer
+
+    tokenizer = cache_tokenizer(directory)
+    if isinstance(tokenizer, FaceTokenizer):
+        return lambda ids: tokenizer.decode(ids).complex
+    n_categories = read_meta(directory)["n_categories"]
+    return lambda ids: decode_tokens(tokenizer.decode(ids), n_categories).lod()
 
 
 def decoded_shapes(directory, split="val", limit: int | None = None) -> list:

@@ -1,4 +1,5 @@
-"""Shapes -> augmented copies -> GSlim -> PSC -> base tokens -> BPE -> token shards.
+"""Shapes -> augmented copies -> GSlim -> PSC -> base tokens -> BPE -> token shards
+(or, for the face-order baselines, shapes -> copies -> their own ids -> token shards).
 
 The cache for one setting lives in `{root}/{key}/`, `key` a hash of everything that
 changes the tokens (source, penalties, augmentation, vocabulary, context, code version),
@@ -6,7 +7,7 @@ so different VEF penalties never share a cache and a stale cache is never reused
 
     meta.json              settings, counts, dropped sequences, tokenizer hash, shard hashes
     units-16/unit-00042.npz  base tokens of one work unit (16 shapes), atomic
-    tokenizer.json         the BPE trained on the training split
+    tokenizer.json         the BPE trained on the training split (a face tokenizer's settings)
     shards/train-00000.tar webdataset shards of BPE ids (one sample per shape copy)
 
 Stage 1 (GSlim, the expensive part) runs in worker processes, one unit at a time, and
@@ -51,8 +52,17 @@ class PreprocessSettings:
     vocab_size: int = 16384
     max_tokens: int = 8192  # longer BPE sequences are dropped (and counted)
     conditional: bool = True  # a category token after BOS
+    tokenizer: str = "psc"  # psc (GSlim + BPE), face_order or bpt (armesh.tokens.tokenizers)
     seed: int = 0
     shard_size: int = 256  # samples per tar shard
+
+    def __post_init__(self):
+        from armesh.tokens.tokenizers import check_kind
+
+        try:
+            check_kind(self.tokenizer)
+        except ValueError as exc:
+            raise DataError(f"data.{exc}") from None
 
     def key(self) -> str:
         blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
@@ -99,6 +109,10 @@ def augment(sc, rng):
     return SimplicialComplex(v, sc.edges, sc.triangles)
 
 
+def _n_categories(settings) -> int:
+    return len(settings.categories) if settings.conditional else 0
+
+
 def _is_val(name: str, fraction: float) -> bool:
     return (zlib.crc32(name.encode()) % 10_000) < fraction * 10_000
 
@@ -111,6 +125,11 @@ def _encode_unit(job):
 
     unit, shapes, settings = job
     gslim = GSlimSettings(penalties=tuple(settings.penalties))
+    faces = None
+    if settings.tokenizer != "psc":
+        from armesh.tokens.tokenizers import face_tokenizer
+
+        faces = face_tokenizer(settings.tokenizer, _n_categories(settings))
     tokens, bounds, names, categories, splits = [], [], [], [], []
     for name, category, sc in shapes:
         split = "val" if _is_val(name, settings.val_fraction) else "train"
@@ -120,7 +139,11 @@ def _encode_unit(job):
             copies += [augment(sc, rng) for _ in range(settings.n_augment)]
         cat = settings.categories.index(category) if settings.conditional else None
         for k, copy in enumerate(copies):
-            seq, segments = encode_psc(encode(copy, gslim), category=cat)
+            if faces is None:
+                seq, segments = encode_psc(encode(copy, gslim), category=cat)
+            else:  # one segment: face tokens are not merged by a BPE
+                seq = faces.encode(copy, category=cat)
+                segments = np.zeros((0, 2), dtype=np.int64)
             tokens.append(seq)
             bounds.append(np.asarray(segments, dtype=np.int64))
             names.append(f"{name}{COPY_SEPARATOR}{k}")
@@ -209,6 +232,7 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
     """Build (or reuse) the cache for `settings`; returns its folder."""
     from armesh.tokens.bpe import BPETokenizer
     from armesh.tokens.layout import split_segments
+    from armesh.tokens.tokenizers import face_tokenizer
 
     out = cache_dir(root, settings)
     meta = read_meta(out)
@@ -232,11 +256,17 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
     if missing:  # another machine's part of a job array is still running
         return out
     records = [r for u in range(len(units)) for r in _read_unit(unit_dir / f"unit-{u:05d}.npz")]
-    train = [split_segments(t, b.tolist()) for t, b, _, _, split in records if split == "train"]
-    bpe = BPETokenizer.train(train, vocab_size=settings.vocab_size,
-                             n_categories=len(settings.categories) if settings.conditional else 0)
-    bpe.save(out / "tokenizer.json")
-    encoded = bpe.encode_batch([(t, b.tolist()) for t, b, _, _, _ in records])
+    if settings.tokenizer == "psc":
+        train = [split_segments(t, b.tolist()) for t, b, _, _, split in records
+                 if split == "train"]
+        tokenizer = BPETokenizer.train(train, vocab_size=settings.vocab_size,
+                                       n_categories=_n_categories(settings))
+        encoded = tokenizer.encode_batch([(t, b.tolist()) for t, b, _, _, _ in records])
+    else:
+        tokenizer = face_tokenizer(settings.tokenizer, _n_categories(settings))
+        encoded = [t for t, *_ in records]
+    with atomic_write(out / "tokenizer.json", "w") as f:
+        f.write(tokenizer.to_json())
     shards, dropped, counts, longest = {}, 0, {"train": 0, "val": 0}, 0
     for split in ("train", "val"):
         kept = []
@@ -257,9 +287,9 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
     meta = {"status": "complete", "settings": {**asdict(settings),
                                                "penalties": list(settings.penalties)},
             "key": settings.key(), "code_version": code_version(),
-            "tokenizer_sha256": bpe.sha256,
-            "vocab_size": bpe.vocab_size, "n_categories": len(settings.categories)
-            if settings.conditional else 0, "counts": counts, "dropped_too_long": dropped,
+            "tokenizer": settings.tokenizer, "tokenizer_sha256": tokenizer.sha256,
+            "vocab_size": tokenizer.vocab_size, "n_categories": _n_categories(settings),
+            "counts": counts, "dropped_too_long": dropped,
             "longest_sequence": longest, "bound": coordinate_bound(settings.n_augment),
             "shards": shards}
     with atomic_write(out / "meta.json", "w") as f:

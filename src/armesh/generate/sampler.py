@@ -18,61 +18,32 @@ after sampling). A sequence that reaches its token budget inside a split is cut 
 its last complete split, where every prefix is a valid level of detail.
 
 Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
-`on_level(row, replay)` sees every level of detail as it is built.
+`on_level(row, replay)` sees every level of detail as it is built. Models of the
+face-order tokenizers are sampled by `armesh.generate.face_sampler`.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import torch
 
-from armesh.tokens.grammar import Grammar
-from armesh.tokens.kindmask import NO_LIMIT, KindMask
+from armesh.generate.face_sampler import sample_faces
+from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
+from armesh.tokens.faces import FaceTokenizer
+from armesh.tokens.grammar import Grammar
+from armesh.tokens.kindmask import NO_LIMIT, KindMask
 from armesh.tokens.layout import BOS, CATEGORY0, EOS
 
-__all__ = ["SampleSettings", "Sample", "sample", "resolve_category", "token_budget"]
+__all__ = ["SampleSettings", "Sample", "sample", "resolve_category", "resolve_categories",
+           "sample_categories", "settings_for", "category_counts", "token_budget",
+           "filtered_scores"]
 
 SHORTLIST = 16  # draws per sequence and step before the exact fallback
 MAX_PATTERNS = 4096  # kind-mask patterns kept on the device (4096 x 16k vocab: 64 MB)
-
-
-@dataclass
-class SampleSettings:
-    temperature: float = 1.0
-    top_k: int | None = None
-    top_p: float | None = None
-    max_tokens: int | None = None  # model tokens per sequence, BOS included
-    max_vertices: int | None = None  # stop a shape once it has this many vertices
-    min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices
-    stop_ratio: float | None = None  # stop at this fraction of `expected_vertices`
-    expected_vertices: int | None = None  # e.g. the training shapes' mean vertex count
-    seed: int = 0
-    batch_size: int = 64
-    bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
-
-    def __post_init__(self):
-        if self.temperature <= 0:
-            raise ValueError("temperature must be > 0")
-        if self.top_p is not None and not 0 < self.top_p <= 1:
-            raise ValueError("top_p must lie in (0, 1]")
-        if self.stop_ratio is not None:
-            if not self.expected_vertices or not 0 < self.stop_ratio <= 1:
-                raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")
-            by_ratio = max(1, round(self.stop_ratio * self.expected_vertices))
-            self.max_vertices = min(self.max_vertices or by_ratio, by_ratio)
-
-
-@dataclass
-class Sample:
-    ids: list  # model token ids, BOS ... EOS
-    psc: PSC
-    stop: str  # "eos", "vertices" or "budget"
-    category: int | None = None
-    info: dict = field(default_factory=dict)
 
 
 def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None, int]:
@@ -126,27 +97,6 @@ def sample_categories(model, tokenizer, n: int, settings: SampleSettings, catego
     return out
 
 
-def token_budget(model, settings: SampleSettings) -> int:
-    """Model tokens per sequence, BOS included: settings.max_tokens within the context."""
-    return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
-
-
-def filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
-    """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
-    scores = logits.float()
-    if settings.temperature != 1.0:
-        scores = scores / settings.temperature
-    if settings.top_k:
-        kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
-        scores = scores.masked_fill(scores < kth, float("-inf"))
-    if settings.top_p is not None and settings.top_p < 1:
-        sorted_scores, order = torch.sort(scores, descending=True, dim=-1)
-        cumulative = torch.softmax(sorted_scores, dim=-1).cumsum(dim=-1)
-        drop = cumulative - torch.softmax(sorted_scores, dim=-1) >= settings.top_p
-        scores = scores.scatter(-1, order, sorted_scores.masked_fill(drop, float("-inf")))
-    return scores
-
-
 class _Row:
     """One sequence being sampled: its grammar, its tokens, its last split boundary."""
 
@@ -198,6 +148,12 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
     own work, grammar checks included ("grammar_s"), and the tokens made ("tokens")."""
     if category is not None and not 0 <= category < n_categories:
         raise ValueError(f"category {category} out of range (the model has {n_categories})")
+    if isinstance(tokenizer, FaceTokenizer):
+        if prompt is not None or on_level is not None:
+            raise ValueError(f"prompts and levels of detail need a PSC model; this one "
+                             f"uses the {tokenizer.kind} tokenizer")
+        return sample_faces(model, tokenizer, n, settings, category, device=device,
+                            progress=progress, timing=timing)
     prompt = [] if prompt is None else [int(t) for t in prompt]
     budget = token_budget(model, settings)
     if len(prompt) + 3 >= budget:
@@ -266,7 +222,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         clock = now
         logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
     return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
-                   row.category) for row in rows]
+                   row.category, tokenizer=tokenizer) for row in rows]
 
 
 def _sync(device):

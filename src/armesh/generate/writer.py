@@ -10,29 +10,40 @@ from armesh.eval.viewer import write_index, write_viewer
 from armesh.geometry.io import atomic_write, save
 
 STOPS = ("eos", "vertices", "budget")
+FACE_SAMPLE_FORMAT = "armesh-face-sample"
 
 
 def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dict | None = None,
                   pictures: bool = True) -> list[dict]:
     """Write `samples` (from `armesh.generate.sampler`) into `out`; returns one summary
     row per sample (also saved as `samples.json`). `category_names` names the samples'
-    category indices; the contact sheet has one row per category."""
+    category indices; the contact sheet has one row per category. A PSC sample gets its
+    `.psc.jsonl` and a viewer page; a face-order sample its ids (`.ids.json`, with the
+    tokenizer); both an OBJ per ratio (splits of a PSC, tokens of a face sequence)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary, images = [], []
     for i, s in enumerate(samples):
         stem = out / f"sample_{i:03d}"
         category = None if s.category is None else category_names[s.category]
-        s.psc.meta["sampling"] = {**(sampling_meta or {}), "category": category, "stop": s.stop}
-        s.psc.save(f"{stem}.psc.jsonl")
+        meta = {**(sampling_meta or {}), "category": category, "stop": s.stop}
+        lod = s.psc.lod if s.psc is not None else s.lod
+        if s.psc is not None:
+            s.psc.meta["sampling"] = meta
+            s.psc.save(f"{stem}.psc.jsonl")
+            write_viewer(s.psc, f"{stem}.html", title=f"sample {i}")
+            link = f"{stem.name}.html"
+        else:
+            write_face_sample(s, f"{stem}.ids.json", meta)
+            link = f"{stem.name}_r100.obj"
         for r in ratios:
-            save(f"{stem}_r{round(r * 100):03d}.obj", s.psc.lod(ratio=r))
-        write_viewer(s.psc, f"{stem}.html", title=f"sample {i}")
+            save(f"{stem}_r{round(r * 100):03d}.obj", lod(ratio=r))
+        full = lod(ratio=1.0)
         summary.append({"sample": i, "category": category, "stop": s.stop, "tokens": len(s.ids),
-                        "vertices": s.psc.n_vertices, "triangles": s.psc.lod().n_triangles,
-                        "viewer": f"{stem.name}.html"})
+                        "vertices": full.n_vertices, "triangles": full.n_triangles,
+                        "viewer": link})
         if pictures:
-            images.append(_write_pictures(s.psc, stem, ratios))
+            images.append(_write_pictures(lod, stem, ratios))
     if images:
         from armesh.eval.render import contact_sheet, save_png
 
@@ -46,12 +57,21 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
     return summary
 
 
-def _write_pictures(psc, stem: Path, ratios):
+def write_face_sample(sample, path, meta: dict) -> None:
+    """A face-order sample's ids with its tokenizer, so that it decodes anywhere."""
+    tokenizer = sample.tokenizer
+    record = {"format": FACE_SAMPLE_FORMAT, "tokenizer": tokenizer.kind,
+              "tokenizer_json": tokenizer.to_json(), "sampling": meta, "ids": list(sample.ids)}
+    with atomic_write(path, "w") as f:
+        json.dump(record, f)
+
+
+def _write_pictures(lod, stem: Path, ratios):
     from armesh.eval.render import lod_strip, render, save_png
 
-    image = render(psc.lod(), size=192)
+    image = render(lod(ratio=1.0), size=192)
     save_png(f"{stem}.png", image)
-    save_png(f"{stem}_lods.png", lod_strip([psc.lod(ratio=r) for r in ratios], size=160))
+    save_png(f"{stem}_lods.png", lod_strip([lod(ratio=r) for r in ratios], size=160))
     return image
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from armesh.model.network import GPT, GPTConfig
-from armesh.tokens.bpe import BPETokenizer
+from armesh.tokens.tokenizers import tokenizer_from_json
 
 __all__ = ["CheckpointInfo", "CheckpointError", "save_info", "read_checkpoint",
            "load_checkpoint", "load_weights"]
@@ -32,8 +32,8 @@ class CheckpointError(ValueError):
 @dataclass
 class CheckpointInfo:
     model: dict  # GPTConfig fields, vocab_size included
-    tokenizer_json: str  # BPETokenizer.to_json() of the cache's tokenizer
-    tokenizer_sha256: str  # BPETokenizer.sha256, the hash of tokenizer_json
+    tokenizer_json: str  # the cache's tokenizer.json (BPETokenizer or FaceTokenizer to_json)
+    tokenizer_sha256: str  # the tokenizer's sha256, the hash of tokenizer_json
     penalties: tuple  # GSlim VEF penalties of the training tokens (refinement reuses them)
     categories: list  # category names, in the order of the category tokens
     conditional: bool
@@ -46,13 +46,21 @@ class CheckpointInfo:
     # the run's sampling defaults (temperature, top_k, top_p) for generate, refine and
     # the sampling callbacks; options given on the command line win
     sampling: dict = field(default_factory=dict)
+    # the tokenization (armesh.tokens.tokenizers): "psc" (BPE over PSC tokens), or a
+    # face-order baseline ("face_order", "bpt") on its own ids
+    tokenizer_kind: str = "psc"
 
     def __post_init__(self):
         self.penalties = tuple(self.penalties)
         self.categories = list(self.categories)
 
-    def tokenizer(self, origin: str = "the checkpoint's tokenizer") -> BPETokenizer:
-        return BPETokenizer.from_json(self.tokenizer_json, origin=origin)
+    def tokenizer(self, origin: str = "the checkpoint's tokenizer"):
+        """The BPETokenizer of a psc model, else its FaceTokenizer."""
+        return tokenizer_from_json(self.tokenizer_kind, self.tokenizer_json, origin=origin)
+
+    @property
+    def is_psc(self) -> bool:
+        return self.tokenizer_kind == "psc"
 
     @classmethod
     def from_dict(cls, d: dict) -> "CheckpointInfo":
@@ -100,7 +108,7 @@ def read_checkpoint(path) -> tuple[dict, CheckpointInfo]:
                 else _legacy_info(checkpoint))
         state = {k.removeprefix("model."): v for k, v in checkpoint["state_dict"].items()
                  if k.startswith("model.")}
-    except (KeyError, TypeError, AttributeError, RuntimeError, EOFError, OSError,
+    except (KeyError, TypeError, AttributeError, RuntimeError, EOFError, OSError, ValueError,
             pickle.UnpicklingError) as exc:
         raise CheckpointError(f"{path}: not an armesh checkpoint "
                               f"({type(exc).__name__}: {exc})") from None
@@ -123,7 +131,7 @@ def load_weights(model: GPT, path) -> None:
     _fit(model, read_checkpoint(path)[0], path)
 
 
-def load_checkpoint(path, device="cpu") -> tuple[GPT, BPETokenizer, CheckpointInfo]:
+def load_checkpoint(path, device="cpu") -> tuple[GPT, object, CheckpointInfo]:
     """(model in eval mode on `device`, tokenizer, contract) of a training checkpoint."""
     state, info = read_checkpoint(path)
     try:

@@ -1,0 +1,3 @@
+# @package data
+# BPT's blocked and patchified tokenization at its released defaults (no BPE)
+tokenizer: bpt

@@ -1,0 +1,127 @@
+"""What a sampler is given and what it returns: `SampleSettings`, `Sample`, and the
+prefixes of a sample (a level of detail of a PSC, the first faces of a face sequence).
+
+Two prefix rules. `Sample.lod(ratio)` is a sample's own natural level: the first `ratio`
+of a PSC's splits, or, for the face-order tokenizations (which have no levels), the
+first `ratio` of its model tokens. `Sample.token_prefix(fraction)` is the rule of the
+paper's tokenization table, the same for every tokenizer: the first `fraction` of the
+sample's model tokens (BOS to EOS, rounded up), cut back to the last complete split
+(PSC) or face.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.psc import PSC
+
+__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores", "prefix_tokens"]
+
+
+@dataclass
+class SampleSettings:
+    temperature: float = 1.0
+    top_k: int | None = None
+    top_p: float | None = None
+    max_tokens: int | None = None  # model tokens per sequence, BOS included
+    max_vertices: int | None = None  # stop a shape once it has this many vertices (PSC)
+    min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices (PSC)
+    stop_ratio: float | None = None  # stop at this fraction of `expected_vertices` (PSC)
+    expected_vertices: int | None = None  # e.g. the training shapes' mean vertex count
+    seed: int = 0
+    batch_size: int = 64
+    bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
+
+    def __post_init__(self):
+        if self.temperature <= 0:
+            raise ValueError("temperature must be > 0")
+        if self.top_p is not None and not 0 < self.top_p <= 1:
+            raise ValueError("top_p must lie in (0, 1]")
+        if self.stop_ratio is not None:
+            if not self.expected_vertices or not 0 < self.stop_ratio <= 1:
+                raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")
+            by_ratio = max(1, round(self.stop_ratio * self.expected_vertices))
+            self.max_vertices = min(self.max_vertices or by_ratio, by_ratio)
+
+
+@dataclass
+class Sample:
+    ids: list  # model token ids, BOS ... EOS
+    psc: PSC | None  # the sampled PSC; None for a face-order tokenizer
+    stop: str  # "eos", "vertices" or "budget"
+    category: int | None = None
+    info: dict = field(default_factory=dict)
+    tokenizer: object = None  # the tokenizer that made `ids` (prefixes need it)
+
+    @property
+    def is_psc(self) -> bool:
+        return self.psc is not None
+
+    def lod(self, ratio: float = 1.0) -> SimplicialComplex:
+        """The first `ratio` of the splits (PSC) or of the model tokens (face order)."""
+        if self.psc is not None:
+            return self.psc.lod(ratio=ratio)
+        return self.token_prefix(ratio)
+
+    def token_prefix(self, fraction: float) -> SimplicialComplex:
+        """The first `fraction` of the model tokens, cut back to a complete split/face."""
+        n_tokens = prefix_tokens(len(self.ids), fraction)
+        if self.psc is not None:
+            return self.psc.lod(n_vertices=1 + _complete_splits(self, n_tokens))
+        length = self.tokenizer.prefix_length(self.ids, n_tokens)
+        return self.tokenizer.decode(self.ids[:length], complete=False).complex
+
+    @property
+    def n_elements(self) -> int:
+        """Vertices of a PSC sample, triangles (degenerate ones dropped) of a face one."""
+        if self.psc is not None:
+            return self.psc.n_vertices
+        return self.lod().n_triangles
+
+
+def prefix_tokens(n_ids: int, fraction: float) -> int:
+    if not 0 < fraction <= 1:
+        raise ValueError(f"prefix fraction {fraction} outside (0, 1]")
+    return min(n_ids, math.ceil(fraction * n_ids - 1e-9))
+
+
+def _split_base_lengths(psc: PSC) -> np.ndarray:
+    """Base tokens of the root and of each split (tokens.layout): 6 for the root; vsid 2,
+    offset 6, one label per star simplex plus the vertex label, the midpoint flag 1."""
+    return np.array([6] + [9 + len(s.topo) for s in psc.splits], dtype=np.int64)
+
+
+def _complete_splits(sample: Sample, n_tokens: int) -> int:
+    """Splits complete within the first `n_tokens` model ids of a PSC sample."""
+    tokenizer = sample.tokenizer
+    header = 1 + (sample.category is not None)
+    base = sum(len(tokenizer.expansions[t]) for t in sample.ids[header:n_tokens]
+               if t < tokenizer.n_bpe)
+    ends = np.cumsum(_split_base_lengths(sample.psc))
+    return max(0, int(np.searchsorted(ends, base, side="right")) - 1)
+
+
+def token_budget(model, settings: SampleSettings) -> int:
+    """Model tokens per sequence, BOS included: settings.max_tokens within the context."""
+    return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
+
+
+def filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
+    """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
+    scores = logits.float()
+    if settings.temperature != 1.0:
+        scores = scores / settings.temperature
+    if settings.top_k:
+        kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
+        scores = scores.masked_fill(scores < kth, float("-inf"))
+    if settings.top_p is not None and settings.top_p < 1:
+        sorted_scores, order = torch.sort(scores, descending=True, dim=-1)
+        cumulative = torch.softmax(sorted_scores, dim=-1).cumsum(dim=-1)
+        drop = cumulative - torch.softmax(sorted_scores, dim=-1) >= settings.top_p
+        scores = scores.scatter(-1, order, sorted_scores.masked_fill(drop, float("-inf")))
+    return scores
