@@ -10,16 +10,16 @@ from armesh.eval.viewer import write_index, write_viewer
 from armesh.geometry.io import atomic_write, save
 
 STOPS = ("eos", "vertices", "budget")
-FACE_SAMPLE_FORMAT = "armesh-face-sample"
+IDS_FORMAT = "armesh-sample-ids"
 
 
 def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dict | None = None,
                   pictures: bool = True) -> list[dict]:
     """Write `samples` (from `armesh.generate.sampler`) into `out`; returns one summary
     row per sample (also saved as `samples.json`). `category_names` names the samples'
-    category indices; the contact sheet has one row per category. A PSC sample gets its
-    `.psc.jsonl` and a viewer page; a face-order sample its ids (`.ids.json`, with the
-    tokenizer); both an OBJ per ratio (splits of a PSC, tokens of a face sequence)."""
+    category indices; the contact sheet has one row per category. Every sample gets its
+    model ids (`.ids.json`) and an OBJ per ratio (splits of a PSC, tokens of a face
+    sequence); a PSC sample also its `.psc.jsonl` and a viewer page."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary, images = [], []
@@ -34,8 +34,8 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
             write_viewer(s.psc, f"{stem}.html", title=f"sample {i}")
             link = f"{stem.name}.html"
         else:
-            write_face_sample(s, f"{stem}.ids.json", meta)
             link = f"{stem.name}_r100.obj"
+        write_ids(s, f"{stem}.ids.json", meta)
         for r in ratios:
             save(f"{stem}_r{round(r * 100):03d}.obj", lod(ratio=r))
         full = lod(ratio=1.0)
@@ -57,11 +57,16 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
     return summary
 
 
-def write_face_sample(sample, path, meta: dict) -> None:
-    """A face-order sample's ids with its tokenizer, so that it decodes anywhere."""
-    tokenizer = sample.tokenizer
-    record = {"format": FACE_SAMPLE_FORMAT, "tokenizer": tokenizer.kind,
-              "tokenizer_json": tokenizer.to_json(), "sampling": meta, "ids": list(sample.ids)}
+def write_ids(sample, path, meta: dict) -> None:
+    """A sample's model ids (what token prefixes are cut from). A face-order sample's
+    file also holds its tokenizer, so that it decodes without the checkpoint; a PSC
+    sample's names its BPE by hash (the checkpoint holds it)."""
+    tokenizer = getattr(sample, "tokenizer", None)
+    record = {"format": IDS_FORMAT, "sampling": meta, "ids": [int(t) for t in sample.ids]}
+    if sample.psc is None:
+        record.update(tokenizer=tokenizer.kind, tokenizer_json=tokenizer.to_json())
+    else:
+        record.update(tokenizer="psc", tokenizer_sha256=getattr(tokenizer, "sha256", None))
     with atomic_write(path, "w") as f:
         json.dump(record, f)
 

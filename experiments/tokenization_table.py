@@ -1,0 +1,188 @@
+"""The paper's tokenization table from a `+experiment=tokenization_table` sweep.
+
+    python experiments/tokenization_table.py multirun/tokenization_table/<date> \
+        -o experiments/results/tokenization_table
+
+For every job of the sweep (one per tokenizer) it reads the 64 samples the run wrote at
+the end of training (their model ids, `sample_XXX.ids.json`) and its checkpoint, cuts
+each sample to the first 10/20/50/100% of its own model tokens (back to the last complete
+split or face: `armesh.generate.samples.Sample.token_prefix`), samples each prefix's
+points in the FULL sample's frame (a partial shape is not re-normalized), and measures
+COV / MMD x1e3 / 1-NNA (Chamfer) against the same held-out procedural shapes (seeds in
+neither train nor val), tokens per shape and per element (vertex for PSC, triangle for
+the others), and the "near the data" / "copies" shares of the full samples against the
+training shapes (`armesh.eval.novelty`). A tokenizer whose full samples are less than
+40% near the data is reported as under-trained and not ranked. Writes `table.md`,
+`table.json` and a contact sheet per tokenizer (rows 10/20/50/100%).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from armesh.data.datamodule import TokenShards
+from armesh.data.sources import procedural
+from armesh.eval.metrics import mmd_cov_1nna
+from armesh.eval.novelty import novelty
+from armesh.eval.render import contact_sheet, normalization, render, save_png
+from armesh.eval.surface import sample_surface
+from armesh.generate.samples import Sample
+from armesh.geometry.psc import PSC
+from armesh.model.checkpoint import read_checkpoint
+
+FRACTIONS = (0.1, 0.2, 0.5, 1.0)
+NEAR_FLOOR = 40.0  # % near the data below which a tokenizer is under-trained
+ORDER = ("face_order", "bpt", "psc")  # the paper's rows: baselines first, ours last
+PAPER = {  # the paper's Table (ShapeNet bench): COV 10/20/50/100, MMD 10/20/50/100, tokens
+    "EdgeRunner": ((9.43, 30.99, 40.33, 54.90), (10.32, 4.87, 2.59, 0.81), 5840, 4.5),
+    "BPT": ((15.15, 26.65, 34.11, 56.35), (3.02, 1.97, 1.26, 0.76), 3235, 2.73),
+    "ARMesh": ((41.07, 47.40, 54.84, 56.29), (1.67, 1.15, 0.87, 0.75), 2556, 9.1),
+}
+
+
+def load_samples(job: Path):
+    """(kind, tokenizer, Samples) of one job: ids from the writer's files, PSCs beside."""
+    _, info = read_checkpoint(job / "checkpoints" / "last.ckpt")
+    tokenizer = info.tokenizer()
+    samples = []
+    for path in sorted((job / "samples").glob("sample_*.ids.json")):
+        record = json.loads(path.read_text())
+        psc = None
+        if info.is_psc:
+            psc = PSC.load(path.with_name(path.name.replace(".ids.json", ".psc.jsonl")))
+        samples.append(Sample(record["ids"], psc, record["sampling"].get("stop", ""),
+                              tokenizer=tokenizer))
+    if not samples:
+        raise SystemExit(f"{job}/samples: no sample_*.ids.json (did the run finish?)")
+    return info.tokenizer_kind, samples
+
+
+def cloud_in_frame(sc, frame, n: int, seed: int) -> np.ndarray:
+    """Points on `sc` mapped by the full shape's (center, scale); an empty prefix is
+    one point, the shape's centre."""
+    center, scale = frame
+    if sc.n_vertices == 0:
+        return np.zeros((n, 3), dtype=np.float32)
+    points = sample_surface(sc.vertices, sc.edges, sc.triangles, n, seed)
+    return ((points - center) * scale).astype(np.float32)
+
+
+def clouds_in_own_frames(shapes, n: int, seed: int) -> np.ndarray:
+    """Point clouds of whole shapes, each in its own frame (as the full samples are)."""
+    return np.stack([cloud_in_frame(sc, normalization(sc), n, seed + i)
+                     for i, sc in enumerate(shapes)])
+
+
+def held_out(n: int, seed: int):
+    return [s.complex for s in procedural(n_per_category=n, seed=seed, categories=["bench"])]
+
+
+def training_shapes(job: Path, n: int):
+    """The procedural benches of the training split (seeds 0..n-1 minus the val names)."""
+    _, info = read_checkpoint(job / "checkpoints" / "last.ckpt")
+    val = {i["name"].split("#")[0] for _, i in
+           TokenShards(info.cache_dir, "val", shuffle=False).samples(with_info=True)}
+    return [s.complex for s in procedural(n_per_category=n, seed=0, categories=["bench"])
+            if s.name not in val]
+
+
+def wall_time(job: Path) -> str:
+    """From the first to the last timestamp of the job's log (one session's run)."""
+    stamps = re.findall(r"^\[(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d)", (job / "train.log").read_text()
+                        if (job / "train.log").exists() else "", flags=re.M)
+    if len(stamps) < 2:
+        return "-"
+    seconds = (datetime.fromisoformat(stamps[-1]) - datetime.fromisoformat(stamps[0])).seconds
+    return f"{seconds // 60} min {seconds % 60} s"
+
+
+def evaluate_job(job, references, train_clouds, heldout_clouds, points, out):
+    kind, samples = load_samples(job)
+    full = [s.lod(1.0) for s in samples]
+    frames = [normalization(c) for c in full]
+    row = {"tokenizer": kind, "n_samples": len(samples), "wall_time": wall_time(job),
+           "stops": {k: sum(s.stop == k for s in samples) for k in ("eos", "budget")}}
+    images = []
+    for fraction in FRACTIONS:
+        prefixes = [s.token_prefix(fraction) for s in samples]
+        clouds = np.stack([cloud_in_frame(c, f, points, i)
+                           for i, (c, f) in enumerate(zip(prefixes, frames))])
+        metrics = mmd_cov_1nna(clouds, references)
+        tag = f"{round(fraction * 100)}"
+        row[f"cov_{tag}"], row[f"mmd_{tag}"] = metrics["cov_cd_pct"], metrics["mmd_cd_x1e3"]
+        row[f"1nna_{tag}"] = metrics["1nna_cd_pct"]
+        images += [render(c, size=112, frame=f) for c, f in zip(prefixes[:8], frames[:8])]
+        if fraction == 1.0:
+            nov = novelty(clouds, heldout_clouds, train_clouds)
+            row.update(near_pct=nov.near_pct, copies_pct=nov.copies_pct)
+    tokens = np.array([len(s.ids) for s in samples], dtype=float)
+    elements = np.array([s.psc.n_vertices if s.psc is not None else c.n_triangles
+                         for s, c in zip(samples, full)], dtype=float)
+    row["tokens_per_shape"] = float(tokens.mean())
+    row["tokens_per_element"] = float((tokens / np.maximum(elements, 1)).mean())
+    row["element"] = "vertex" if kind == "psc" else "triangle"
+    row["ranked"] = row["near_pct"] >= NEAR_FLOOR
+    labels = [f"{round(f * 100)}% #{i}" for f in FRACTIONS for i in range(min(8, len(samples)))]
+    save_png(out / f"sheet_{kind}.png", contact_sheet(images, columns=min(8, len(samples)),
+                                                      labels=labels))
+    return row
+
+
+def table_lines(rows) -> list[str]:
+    head = ("| Method | COV 10% | 20% | 50% | 100% | MMD 10% | 20% | 50% | 100% | "
+            "1-NNA 10% | 20% | 50% | 100% | #Token per shape | per elem. | near % | copies % |")
+    lines = [head, "|" + "---|" * 17]
+    for r in rows:
+        name = r["tokenizer"] + ("" if r["ranked"] else " (under-trained, not ranked)")
+        cells = [f"{r[f'{m}_{p}']:.1f}" if m != "mmd" else f"{r[f'{m}_{p}']:.2f}"
+                 for m in ("cov", "mmd", "1nna") for p in (10, 20, 50, 100)]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {r['tokens_per_shape']:.0f} | "
+                     f"{r['tokens_per_element']:.2f} / {r['element']} | {r['near_pct']:.0f} | "
+                     f"{r['copies_pct']:.0f} |")
+    return lines
+
+
+def paper_lines() -> list[str]:
+    lines = ["| Method (paper, ShapeNet bench) | COV 10% | 20% | 50% | 100% | MMD 10% | 20% | "
+             "50% | 100% | #Token per shape | per elem. |", "|" + "---|" * 11]
+    for name, (cov, mmd, per_shape, per_elem) in PAPER.items():
+        lines.append(f"| {name} | " + " | ".join(f"{c:.2f}" for c in cov + mmd)
+                     + f" | {per_shape} | {per_elem} |")
+    return lines
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sweep", type=Path, help="multirun/tokenization_table/<date>")
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    parser.add_argument("--n-reference", type=int, default=64)
+    parser.add_argument("--reference-seed", type=int, default=100_000)
+    parser.add_argument("--n-train", type=int, default=600, help="seeds 0..n-1 of the run")
+    parser.add_argument("--points", type=int, default=2048)
+    args = parser.parse_args(argv)
+    jobs = {job.name: job for job in args.sweep.iterdir()
+            if (job / "checkpoints" / "last.ckpt").exists()}
+    if not jobs:
+        sys.exit(f"{args.sweep}: no job with checkpoints/last.ckpt")
+    args.output.mkdir(parents=True, exist_ok=True)
+    references = held_out(args.n_reference, args.reference_seed)
+    ref_clouds = clouds_in_own_frames(references, args.points, seed=1)
+    train_clouds = clouds_in_own_frames(training_shapes(next(iter(jobs.values())), args.n_train),
+                                        args.points, seed=100_000)
+    rows = [evaluate_job(jobs[k], ref_clouds, train_clouds, ref_clouds, args.points,
+                         args.output) for k in ORDER if k in jobs]
+    (args.output / "table.json").write_text(json.dumps(rows, indent=1))
+    lines = table_lines(rows)
+    (args.output / "table.md").write_text("\n".join(lines + [""] + paper_lines()) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
