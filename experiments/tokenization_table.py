@@ -47,9 +47,22 @@ PAPER = {  # the paper's Table (ShapeNet bench): COV 10/20/50/100, MMD 10/20/50/
 }
 
 
+def checkpoint_of(job: Path) -> Path:
+    """The job's last.ckpt, else the one its samples name (a resumed run that had
+    already finished saves none)."""
+    own = job / "checkpoints" / "last.ckpt"
+    if own.exists():
+        return own
+    first = next((job / "samples").glob("sample_*.ids.json"), None)
+    named = json.loads(first.read_text())["sampling"].get("checkpoint") if first else None
+    if not named or not Path(named).exists():
+        raise SystemExit(f"{job}: no checkpoints/last.ckpt and no checkpoint named by samples")
+    return Path(named)
+
+
 def load_samples(job: Path):
-    """(kind, tokenizer, Samples) of one job: ids from the writer's files, PSCs beside."""
-    _, info = read_checkpoint(job / "checkpoints" / "last.ckpt")
+    """(kind, Samples) of one job: ids from the writer's files, PSCs beside them."""
+    _, info = read_checkpoint(checkpoint_of(job))
     tokenizer = info.tokenizer()
     samples = []
     for path in sorted((job / "samples").glob("sample_*.ids.json")):
@@ -86,7 +99,7 @@ def held_out(n: int, seed: int):
 
 def training_shapes(job: Path, n: int):
     """The procedural benches of the training split (seeds 0..n-1 minus the val names)."""
-    _, info = read_checkpoint(job / "checkpoints" / "last.ckpt")
+    _, info = read_checkpoint(checkpoint_of(job))
     val = {i["name"].split("#")[0] for _, i in
            TokenShards(info.cache_dir, "val", shuffle=False).samples(with_info=True)}
     return [s.complex for s in procedural(n_per_category=n, seed=0, categories=["bench"])
@@ -168,9 +181,9 @@ def main(argv=None):
     parser.add_argument("--points", type=int, default=2048)
     args = parser.parse_args(argv)
     jobs = {job.name: job for job in args.sweep.iterdir()
-            if (job / "checkpoints" / "last.ckpt").exists()}
+            if list((job / "samples").glob("sample_*.ids.json"))}
     if not jobs:
-        sys.exit(f"{args.sweep}: no job with checkpoints/last.ckpt")
+        sys.exit(f"{args.sweep}: no job with samples (sample_*.ids.json)")
     args.output.mkdir(parents=True, exist_ok=True)
     references = held_out(args.n_reference, args.reference_seed)
     ref_clouds = clouds_in_own_frames(references, args.points, seed=1)

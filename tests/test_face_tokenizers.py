@@ -199,3 +199,33 @@ def test_vocabularies():
     bpt = BPTTokenizer(4)
     assert (bpt.eos_id, bpt.bos_id, bpt.pad_id, bpt.category_id(0), bpt.vocab_size) == \
         (5120, 5121, 5122, 5123, 5127)
+
+
+@pytest.mark.parametrize("kind", TOKENIZERS, ids=lambda t: t.kind)
+def test_untrained_face_samples_always_decode(kind):
+    import torch
+
+    from armesh.generate.sampler import SampleSettings, sample
+    from armesh.model.network import GPT, GPTConfig
+
+    tokenizer = kind(n_categories=2)
+    torch.manual_seed(0)
+    model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, n_layer=1, n_head=2, n_embd=32,
+                          max_seq_len=256)).eval()
+    settings = SampleSettings(max_tokens=120, batch_size=16, seed=2, top_k=50)
+    samples = sample(model, tokenizer, 32, settings, category=1, n_categories=2)
+    assert {s.stop for s in samples} <= {"eos", "budget"} and len(samples) == 32
+    for s in samples:
+        assert s.ids[:2] == [tokenizer.bos_id, tokenizer.category_id(1)]
+        assert s.ids[-1] == tokenizer.eos_id and len(s.ids) <= 120
+        decoded = tokenizer.decode(s.ids)  # the grammar accepts the whole sequence
+        assert decoded.n_faces >= 1
+        assert s.lod(1.0).n_triangles == decoded.complex.n_triangles
+        # a prefix is cut back to its last complete face and is a sub-complex
+        half = s.token_prefix(0.5)
+        assert half.n_triangles <= decoded.complex.n_triangles
+        assert coordinate_triangles(half) <= coordinate_triangles(decoded.complex)
+    with pytest.raises(ValueError, match="max_vertices"):
+        sample(model, tokenizer, 1, SampleSettings(max_vertices=4), category=0, n_categories=2)
+    with pytest.raises(ValueError, match="need a PSC model"):
+        sample(model, tokenizer, 1, settings, category=0, n_categories=2, prompt=[1, 2])

@@ -211,3 +211,19 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     settings = settings_for(info, top_p=None, temperature=0.5, seed=3)
     assert (settings.top_p, settings.temperature, settings.seed) == (0.9, 0.5, 3)
     assert settings_for(info, top_p=0.7).top_p == 0.7
+
+
+def test_token_prefix_cuts_to_the_last_complete_split(tokenizer, untrained):
+    settings = SampleSettings(max_tokens=200, batch_size=8, seed=5)
+    for s in sample(untrained, tokenizer, 8, settings, category=1, n_categories=4):
+        base_lengths = [6] + [9 + len(split.topo) for split in s.psc.splits]
+        ends = np.cumsum(base_lengths)
+        for fraction in (0.1, 0.2, 0.5, 1.0):
+            n = int(np.ceil(fraction * len(s.ids)))
+            covered = sum(len(tokenizer.expansions[t]) for t in s.ids[2:n]
+                          if t < tokenizer.n_bpe)
+            k = max(0, int((ends <= covered).sum()) - 1)
+            prefix = s.token_prefix(fraction)
+            assert prefix.n_vertices == s.psc.lod(n_vertices=1 + k).n_vertices
+        assert s.token_prefix(1.0).n_vertices == s.psc.n_vertices
+        assert s.lod(0.5).n_vertices == s.psc.lod(ratio=0.5).n_vertices

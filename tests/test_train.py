@@ -273,3 +273,34 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
         decoded = face_tokenizer_from_json(record["tokenizer_json"]).decode(record["ids"])
         assert decoded.complex.n_triangles == row["triangles"]
         assert (tmp_path / "out" / "samples" / f"sample_{row['sample']:03d}_r010.obj").exists()
+
+
+def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):
+    """The real multirun (three tokenizers), cut off and run again: every job resumes
+    from its own last.ckpt; then the table script reads the newest sweep."""
+    args = ["+experiment=tokenization_table", "model=tiny", "data.source.n_per_category=4",
+            "data.vocab_size=700", "data.val_fraction=0.3", "data.n_augment=0",
+            "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=1",
+            "callbacks.sample_at_end.n_samples=3", "callbacks.sample_at_end.max_tokens=100",
+            "trainer.enable_progress_bar=false"]
+    first = subprocess.run([sys.executable, "-m", "armesh.train", *args], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert "resuming" not in first.stdout
+    second = subprocess.run([sys.executable, "-m", "armesh.train", *args], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stderr[-2000:]
+    sweeps = sorted((tmp_path / "multirun" / "tokenization_table").iterdir())
+    assert len(sweeps) == 2
+    for kind in ("psc", "face_order", "bpt"):
+        assert f"resuming from {sweeps[0] / kind / 'checkpoints' / 'last.ckpt'}" in second.stdout
+    report = tmp_path / "report"
+    proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "tokenization_table.py"),
+                           str(sweeps[1]), "-o", str(report), "--n-reference", "4",
+                           "--n-train", "4", "--points", "128"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = [line for line in (report / "table.md").read_text().splitlines()
+            if line.startswith(("| psc", "| face_order", "| bpt"))]
+    assert len(rows) == 3
+    assert all((report / f"sheet_{kind}.png").exists() for kind in ("psc", "face_order", "bpt"))

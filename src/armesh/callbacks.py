@@ -92,6 +92,14 @@ class SampleMetrics(L.Callback):
             logger.log_image(key="val/samples", images=[sheet])
 
 
+def weights_of(trainer) -> str:
+    """The checkpoint holding the weights at the end of fit: this run's last one, else the
+    one it resumed from (a finished run resumed saves none)."""
+    callback = trainer.checkpoint_callback
+    saved = getattr(callback, "last_model_path", "") if callback is not None else ""
+    return saved or trainer.ckpt_path or "end of training (not saved)"
+
+
 class SampleAtEnd(L.Callback):
     """Once training ends (rank zero): `n_samples` samples, shared equally among the
     categories, written by `armesh generate`'s writer into `output_dir` (PSCs, OBJs per
@@ -110,7 +118,7 @@ class SampleAtEnd(L.Callback):
         samples = sample_module(pl_module, self.n_samples, self.seed, max_tokens=self.max_tokens)
         summary = write_samples(samples, self.output_dir, self.ratios,
                                 category_names=pl_module.info.categories,
-                                sampling_meta={"checkpoint": "end of training",
+                                sampling_meta={"checkpoint": weights_of(trainer),
                                                "seed": self.seed})
         print(f"{len(samples)} samples (stops: {stop_counts(summary)}) -> {self.output_dir}; "
               f"contact sheet: {Path(self.output_dir) / 'contact_sheet.png'}", flush=True)
