@@ -304,3 +304,17 @@ def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):
             if line.startswith(("| psc", "| face_order", "| bpt"))]
     assert len(rows) == 3
     assert all((report / f"sheet_{kind}.png").exists() for kind in ("psc", "face_order", "bpt"))
+
+
+def test_resume_refuses_a_checkpoint_of_another_tokenizer(tmp_path, data_paths):
+    from armesh.model.checkpoint import CheckpointError
+
+    cfg = real_steps(compose_tiny("demo", tmp_path, data_paths), 1)
+    train(cfg)
+    last = tmp_path / "out" / "checkpoints" / "last.ckpt"
+    other = compose_tiny("demo", tmp_path, data_paths, ["data.vocab_size=650"])
+    with open_dict(other):
+        other.ckpt_path = str(last)
+        other.data.vocab_size = 650  # another BPE: another cache, other ids
+    with pytest.raises(CheckpointError, match="another tokenizer"):
+        train(other)

@@ -160,6 +160,19 @@ def last_checkpoint(cfg) -> str | None:
     return None
 
 
+def check_same_tokenizer(ckpt, meta) -> None:
+    """A resumed run must see the ids its weights were trained on: a cache rebuilt with
+    another tokenizer (another BPE) would silently scramble the embedding rows."""
+    from armesh.model.checkpoint import CheckpointError, read_checkpoint
+
+    info = read_checkpoint(ckpt)[1]
+    if info.tokenizer_sha256 != meta["tokenizer_sha256"]:
+        raise CheckpointError(f"{ckpt}: trained on another tokenizer than this run's cache "
+                              f"({info.tokenizer_kind} {info.tokenizer_sha256[:12]} vs "
+                              f"{meta.get('tokenizer', 'psc')} {meta['tokenizer_sha256'][:12]}); "
+                              "resume with the data settings it was trained on")
+
+
 def train(cfg):
     import hydra
     import lightning as L
@@ -179,6 +192,8 @@ def train(cfg):
         ckpt = last_checkpoint(cfg)
         if ckpt:
             print(f"armesh.train: resuming from {ckpt}", flush=True)
+    if ckpt:
+        check_same_tokenizer(ckpt, datamodule.meta)
     trainer.fit(lit, datamodule=datamodule, ckpt_path=ckpt)
     if logger and type(logger).__name__ == "WandbLogger":
         import wandb
