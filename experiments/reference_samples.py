@@ -1,0 +1,72 @@
+"""Reference "samples" for judging a generative run, written like `armesh generate`'s
+output so that `armesh evaluate` measures them the same way:
+
+    python experiments/reference_samples.py training CACHE -n 16 -o DIR     # all copies
+    python experiments/reference_samples.py untrained CKPT -n 64 -o DIR     # no learning
+
+`training`: the first N original (unaugmented) training shapes per category of a token
+cache, decoded from their tokens: what a model that only copies would give (copies
+near 100%). `untrained`: the checkpoint's model with freshly initialized weights
+(seed 0), sampled with the checkpoint's own settings, category blocks as at the end of
+training: what no learning gives.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from armesh.data.datamodule import TokenShards, cache_tokenizer
+from armesh.data.preprocess import ORIGINAL_SUFFIX, read_meta
+from armesh.generate.sampler import resolve_categories, sample_categories, settings_for
+from armesh.generate.samples import Sample
+from armesh.generate.writer import write_samples
+from armesh.model.checkpoint import load_checkpoint
+from armesh.model.network import GPT, GPTConfig
+from armesh.tokens.decode import decode_tokens
+
+
+def training_samples(cache: Path, per_category: int):
+    meta = read_meta(cache)
+    tokenizer = cache_tokenizer(cache)
+    categories = meta["settings"]["categories"]
+    taken = {c: [] for c in categories}
+    for ids, info in TokenShards(cache, "train", shuffle=False).samples(with_info=True):
+        bucket = taken[info["category"]]
+        if info["name"].endswith(ORIGINAL_SUFFIX) and len(bucket) < per_category:
+            psc = decode_tokens(tokenizer.decode(ids), meta["n_categories"])
+            bucket.append(Sample(list(ids), psc, "training shape",
+                                 categories.index(info["category"]), tokenizer=tokenizer))
+    return [s for c in categories for s in taken[c]], categories
+
+
+def untrained_samples(checkpoint: Path, n: int):
+    trained, tokenizer, info = load_checkpoint(checkpoint)
+    torch.manual_seed(0)
+    model = GPT(GPTConfig.from_dict(info.model)).eval()
+    categories, n_categories = resolve_categories(None, info)
+    settings = settings_for(info, seed=0, batch_size=n, max_tokens=trained.cfg.max_seq_len)
+    return sample_categories(model, tokenizer, n, settings, categories, n_categories), \
+        info.categories
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("kind", choices=["training", "untrained"])
+    parser.add_argument("source", type=Path, help="a token cache (training) or checkpoint")
+    parser.add_argument("-n", type=int, default=16, help="per category (training) or in all")
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    args = parser.parse_args(argv)
+    if args.kind == "training":
+        samples, names = training_samples(args.source, args.n)
+    else:
+        samples, names = untrained_samples(args.source, args.n)
+    summary = write_samples(samples, args.output, (0.1, 0.2, 0.5, 1.0), category_names=names,
+                            sampling_meta={"reference": args.kind, "source": str(args.source)})
+    print(f"{len(summary)} {args.kind} reference samples -> {args.output}")
+
+
+if __name__ == "__main__":
+    main()
