@@ -229,3 +229,30 @@ def test_untrained_face_samples_always_decode(kind):
         sample(model, tokenizer, 1, SampleSettings(max_vertices=4), category=0, n_categories=2)
     with pytest.raises(ValueError, match="need a PSC model"):
         sample(model, tokenizer, 1, settings, category=0, n_categories=2, prompt=[1, 2])
+
+
+def test_face_samples_are_written_read_and_evaluated(tmp_path, furniture):
+    from armesh.eval.report import write_report
+    from armesh.eval.samplefiles import FaceSample, load_sample, sample_paths, tokens_at
+    from armesh.generate.samples import Sample
+    from armesh.generate.writer import write_samples
+
+    tokenizer = BPTTokenizer(n_categories=4)
+    samples = [Sample(tokenizer.encode(sc, category=k).tolist(), None, "eos", k,
+                      tokenizer=tokenizer) for k, sc in enumerate(furniture[:4])]
+    rows = write_samples(samples, tmp_path, (0.5, 1.0), pictures=False,
+                         category_names=["chair", "table", "bench", "lamp"])
+    assert [r["triangles"] for r in rows] == [quantized_reference(sc).n_triangles
+                                              for sc in furniture[:4]]
+    paths = sample_paths(tmp_path)
+    assert [p.name for p in paths] == [f"sample_{i:03d}.ids.json" for i in range(4)]
+    loaded = load_sample(paths[1])
+    assert isinstance(loaded, FaceSample) and loaded.meta["sampling"]["category"] == "table"
+    assert tokens_at(loaded, 1.0) == len(samples[1].ids) - 1  # all ids but EOS
+    assert coordinate_triangles(loaded.lod(ratio=0.5)) <= coordinate_triangles(loaded.lod())
+    lines = write_report(tmp_path, "procedural:100000:1", points=64, fid=False,
+                         ratios=(0.5, 1.0))
+    assert any(line.startswith("| 100 |") for line in lines)
+    (tmp_path / "broken.ids.json").write_text("{}")
+    with pytest.raises(ValueError, match="broken.ids.json: not a face-order sample"):
+        load_sample(tmp_path / "broken.ids.json")

@@ -13,7 +13,7 @@ import numpy as np
 
 from armesh.eval.shapesets import load_shapes
 from armesh.geometry.io import atomic_write
-from armesh.geometry.psc import PSC, psc_stem
+from armesh.eval.samplefiles import FaceSample, load_sample, sample_paths, sample_stem, tokens_at
 
 
 class ReportError(ValueError):
@@ -21,9 +21,10 @@ class ReportError(ValueError):
 
 
 def sample_files(folder) -> list[Path]:
-    files = sorted(Path(folder).glob("*.psc.jsonl"))
+    files = sample_paths(folder)
     if not files:
-        raise ReportError(f"{folder}: no .psc.jsonl samples (run armesh generate first)")
+        raise ReportError(f"{folder}: no .psc.jsonl or .ids.json samples "
+                          "(run armesh generate first)")
     return files
 
 
@@ -44,8 +45,7 @@ def evaluate(pscs, references, ratios, *, points: int = 2048, fid: bool = True):
         row = {"ratio": r, **mmd_cov_1nna(sample_point_clouds(lods, n=points), ref_clouds),
                "vertices": float(np.mean([c.n_vertices for c in lods])),
                "triangles": float(np.mean([c.n_triangles for c in lods])),
-               "raw_tokens": float(np.mean([p.raw_tokens(p.n_splits_for(ratio=r))
-                                            for p in pscs]))}
+               "raw_tokens": float(np.mean([tokens_at(p, r) for p in pscs]))}
         if ref_images is not None:
             images = np.concatenate([render(c, size=128, views="fid") for c in lods])
             row.update(fid_kid(images, ref_images, features,
@@ -72,14 +72,17 @@ def table_lines(rows, note: str, n_samples: int, n_references: int) -> list[str]
 
 
 def viewer_for(psc_file: Path, psc, out: Path) -> Path:
-    """The sample's viewer page beside it (from generate), else one written to `out`."""
+    """The sample's viewer page beside it (from generate), else one written to `out`;
+    for a face-order sample (no levels to view) its full OBJ."""
     from armesh.eval.viewer import write_viewer
 
-    name = psc_stem(psc_file) + ".html"
+    if isinstance(psc, FaceSample):
+        return psc_file.with_name(sample_stem(psc_file) + "_r100.obj")
+    name = sample_stem(psc_file) + ".html"
     if (psc_file.parent / name).exists():
         return psc_file.parent / name
     out.mkdir(parents=True, exist_ok=True)
-    write_viewer(psc, out / name, title=psc_stem(psc_file))
+    write_viewer(psc, out / name, title=sample_stem(psc_file))
     return out / name
 
 
@@ -94,7 +97,7 @@ def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0
     `evaluation.json` (and `novelty.png`, `nearest_training.png`) into `out` (default:
     `samples_dir`) and returns the Markdown lines."""
     files = sample_files(samples_dir)
-    pscs = [PSC.load(f) for f in files]
+    pscs = [load_sample(f) for f in files]
     references = load_shapes(reference, "val")
     rows, note = evaluate(pscs, [r.complex for r in references], ratios, points=points, fid=fid)
     lines = table_lines(rows, note, len(pscs), len(references))
@@ -108,7 +111,7 @@ def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0
         lines += [""] + section
     viewers = [_relative(viewer_for(f, psc, out), out) for f, psc in zip(files, pscs)]
     lines += ["", "Samples (level-of-detail viewers): "
-              + ", ".join(f"[{psc_stem(f)}]({v})" for f, v in zip(files, viewers))]
+              + ", ".join(f"[{sample_stem(f)}]({v})" for f, v in zip(files, viewers))]
     with atomic_write(out / "evaluation.md", "w") as f:
         f.write("\n".join(lines) + "\n")
     with atomic_write(out / "evaluation.json", "w") as f:
