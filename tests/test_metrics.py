@@ -270,3 +270,11 @@ def test_fid_with_inception(inception):
     # the unbiased KID of a set with itself is not 0 (the cross term keeps the diagonal):
     # slightly negative, and far below that of two different sets
     assert kid_from_features(f, f, subsets=5)[0] < 0.01 * diff["kid_mean"]
+
+
+def test_an_empty_complex_is_the_origin():
+    from armesh.eval.metrics import sample_points
+    from armesh.geometry.complex import SimplicialComplex
+
+    points = sample_points(SimplicialComplex.from_simplices(np.zeros((0, 3))), n=16)
+    assert points.shape == (16, 3) and not points.any()

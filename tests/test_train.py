@@ -258,9 +258,11 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
     from armesh.tokens.tokenizers import face_tokenizer_from_json
 
     cfg = real_steps(compose_tiny("tokenization_table", tmp_path, data_paths,
-                                  [f"tokenizer={kind}"]), 2)
+                                  [f"tokenizer={kind}",
+                                   "+callbacks@callbacks.sample_metrics=sample_metrics"]), 2)
     with open_dict(cfg):
         cfg.callbacks.sample_at_end.max_tokens = 64
+        cfg.data.source.n_per_category = 8  # a val split for SampleMetrics' references
     train(cfg)
     model, tokenizer, info = load_checkpoint(tmp_path / "out" / "checkpoints" / "last.ckpt")
     assert info.tokenizer_kind == kind and tokenizer.kind == kind
@@ -273,6 +275,18 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
         decoded = face_tokenizer_from_json(record["tokenizer_json"]).decode(record["ids"])
         assert decoded.complex.n_triangles == row["triangles"]
         assert (tmp_path / "out" / "samples" / f"sample_{row['sample']:03d}_r010.obj").exists()
+    assert list((tmp_path / "out" / "samples").glob("epoch*.png"))  # SampleMetrics ran
+    # the command line: generate, then evaluate the face-order samples
+    from armesh.cli.main import main
+
+    checkpoint = str(tmp_path / "out" / "checkpoints" / "last.ckpt")
+    assert main(["generate", checkpoint, "-n", "2", "-o", str(tmp_path / "gen"),
+                 "--max-tokens", "64", "--no-render", "-q"]) == 0
+    assert len(list((tmp_path / "gen").glob("sample_*.ids.json"))) == 2
+    assert main(["evaluate", str(tmp_path / "gen"), "--reference", "procedural:100000:1",
+                 "--no-fid", "--points", "64"]) == 0
+    assert main(["generate", checkpoint, "-n", "1", "-o", str(tmp_path / "gen2"),
+                 "--max-vertices", "5"]) == 2  # a PSC-only option: one clear error
 
 
 def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):

@@ -94,7 +94,8 @@ def add_parsers(sub) -> None:
     p.add_argument("-n", type=int, default=16)
     p.add_argument("-o", "--output", required=True, metavar="DIR")
     p.add_argument("--ratios", default="0.1,0.2,0.5,1.0",
-                   help="levels of detail written per sample (fractions of the splits)")
+                   help="levels of detail written per sample (fractions of the splits; of the "
+                   "tokens for a face-order model)")
     p.add_argument("--max-vertices", type=int, help="stop each shape at this vertex count")
     p.add_argument("--min-vertices", type=int, default=0, help="no EOS before this vertex count")
     p.add_argument("--stop-ratio", type=float,

@@ -90,8 +90,12 @@ def sample_points(complex, n: int = 2048, seed: int = 0, *, normalize: bool = Tr
     triangle (or zero total area), edges by length; with no edge (or zero total length),
     the vertices, drawn uniformly with replacement (:func:`armesh.eval.surface.sample_surface`).
     Then normalized to the unit cube (bbox of the points centred at 0, longest side 1)
-    unless ``normalize=False``. Deterministic for a given ``seed``.
+    unless ``normalize=False``. Deterministic for a given ``seed``. An empty complex (a
+    face-order sample's prefix before its first complete face) is ``n`` copies of the
+    origin, the unit cube's centre: it covers nothing and is far from every shape.
     """
+    if complex.n_vertices == 0:
+        return np.zeros((n, 3), dtype=np.float32)
     points = sample_surface(complex.vertices, complex.edges, complex.triangles, n, seed)
     if normalize:
         points = normalize_unit_cube(points)[0]
