@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILD_INPUTS = ["pyproject.toml", "README.md", "src", "conf"]
+BUILD_INPUTS = ["pyproject.toml", "README.md", "CMakeLists.txt", "src", "conf"]
 
 
 @pytest.fixture(scope="module")
@@ -59,11 +59,13 @@ def test_wheel_holds_the_configs_and_every_package(wheel):
     for init in (ROOT / "src" / "armesh").rglob("__init__.py"):  # the packages list
         assert init.relative_to(ROOT / "src").as_posix() in names
     assert "armesh/eval/viewer.js" in names
+    assert any(n.startswith("armesh/geometry/_gslim_core.") for n in names)  # the compiled core
 
 
 def test_installed_wheel_is_the_one_imported(installed):
     target, env, cwd = installed
-    code = "import armesh, armesh.train as t; print(armesh.__file__); print(t.CONF_DIR)"
+    code = ("import armesh, armesh.train as t; from armesh.geometry import core; "
+            "print(armesh.__file__); print(t.CONF_DIR); assert core.native() is not None")
     proc = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr[-3000:]
