@@ -3,6 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex, triangle_edges
 from armesh.geometry.libpsc import import_libpsc
 
@@ -14,6 +15,13 @@ SMALL_MESHES = [p for p in ALL_MESHES if p.stem != "stanford-bunny"]
 
 def mesh_id(path):
     return path.stem
+
+
+@pytest.fixture(params=core.IMPLEMENTATIONS)
+def implementation(request):
+    """Run the test once with the compiled core and once with the Python reference."""
+    with core.use(request.param):
+        yield request.param
 
 
 @pytest.fixture

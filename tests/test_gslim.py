@@ -60,7 +60,7 @@ def test_candidates_cross_components_only():
 
 
 @pytest.mark.parametrize("path", ALL_MESHES, ids=mesh_id)
-def test_round_trip_and_intermediate_lods(path):
+def test_round_trip_and_intermediate_lods(path, implementation):
     sc, _ = load(path)
     run = GSlim(sc)
     checkpoints = {}
@@ -85,7 +85,7 @@ def test_round_trip_and_intermediate_lods(path):
 
 
 
-def test_encode_with_ids_is_encode_and_psc_vertex_ids(mixed_complex):
+def test_encode_with_ids_is_encode_and_psc_vertex_ids(mixed_complex, implementation):
     psc, ids = encode_with_ids(mixed_complex)
     run = GSlim(mixed_complex, GSlimSettings())
     run.run(1)
@@ -94,7 +94,7 @@ def test_encode_with_ids_is_encode_and_psc_vertex_ids(mixed_complex):
     assert np.array_equal(ids, run.psc_vertex_ids())
 
 
-def test_simplify_to_matches_lod(mixed_complex):
+def test_simplify_to_matches_lod(mixed_complex, implementation):
     for n in range(1, mixed_complex.n_vertices + 1):
         assert simplify_to(mixed_complex, n).n_vertices == n
 
@@ -129,14 +129,14 @@ def test_deterministic_in_process_and_across_hash_seeds(tmp_path):
     ([[0, 0, 0], [1, 0, 0], [0, 3, 0]], [[0, 1]], None),
 ], ids=["1", "2", "3-collinear", "4-coplanar", "duplicates", "flat-grid", "collinear-30",
         "edge+point"])
-def test_degenerate_inputs_reach_one_vertex(vertices, edges, triangles):
+def test_degenerate_inputs_reach_one_vertex(vertices, edges, triangles, implementation):
     sc = SimplicialComplex.from_simplices(vertices, edges, triangles)
     psc = encode(sc)
     assert len(psc.splits) == sc.n_vertices - 1
     assert psc.lod().n_vertices == sc.n_vertices
 
 
-def test_isolated_points_and_edges(mixed_complex):
+def test_isolated_points_and_edges(mixed_complex, implementation):
     run = GSlim(mixed_complex)
     run.run(1)
     psc = run.to_psc()
@@ -150,7 +150,7 @@ def test_penalties_change_the_sequence():
     assert a != b
 
 
-def test_boundary_penalty_preserves_boundary():
+def test_boundary_penalty_preserves_boundary(implementation):
     """With a strong edge penalty, an open grid keeps its outline longer."""
     g = np.mgrid[0:9, 0:9].reshape(2, -1).T.astype(float)
     v = np.c_[g, np.sin(g[:, 0]) * 0.3]
@@ -167,7 +167,7 @@ def test_boundary_penalty_preserves_boundary():
     assert corner_error(100.0) < corner_error(0.0)
 
 
-def test_flip_postponement_counts():
+def test_flip_postponement_counts(implementation):
     """The flip test postpones, it never blocks: every run still ends at one vertex."""
     sc, _ = load(SHARED_MESHES / "woody.obj")
     strict = GSlim(sc, GSlimSettings(flip_min_cos=0.99))

@@ -48,14 +48,14 @@ def assert_same_sequence(ours, theirs):
 # woody is left out: its coarse version has near-equal costs that float32 decides
 @pytest.mark.parametrize("name", ["suzanne", "beetle", "cow", "spot", "teapot", "fandisk"])
 @pytest.mark.parametrize("penalties", [(0.0, 1.0, 1.0), (1.0, 1.0, 1.0)])
-def test_split_for_split_agreement(name, penalties):
+def test_split_for_split_agreement(name, penalties, implementation):
     libpsc = load_libpsc()
     sc = coarse_jittered(name, 100)
     settings = GSlimSettings.reference(penalties=penalties)
     assert_same_sequence(encode(sc, settings), libpsc_splits(libpsc, sc, settings))
 
 
-def test_agreement_across_components():
+def test_agreement_across_components(implementation):
     """Two coarse meshes side by side: Delaunay virtual edges join them."""
     libpsc = load_libpsc()
     a, b = coarse_jittered("suzanne", 40), coarse_jittered("spot", 40)

@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from armesh.geometry.complex import SimplicialComplex, canonical_rows
-from armesh.geometry.gslim import GSlim, GSlimSettings
+from armesh.geometry.gslim import GSlimSettings, NativeGSlim, ReferenceGSlim
 from armesh.geometry.psc import Replay, check_labels
 
 from conftest import assert_valid
@@ -35,9 +35,15 @@ def complexes(draw):
 @given(complexes(), st.sampled_from(["small-star", "short-edge", "none"]),
        st.sampled_from([(0.0, 1.0, 1.0), (1.0, 10.0, 1.0), (0.0, 0.0, 0.0)]))
 def test_every_prefix_is_valid_and_final_equals_input(sc, tie_break, penalties):
-    run = GSlim(sc, GSlimSettings(penalties=penalties, tie_break=tie_break))
+    settings = GSlimSettings(penalties=penalties, tie_break=tie_break)
+    run = NativeGSlim(sc, settings)
     run.run(1)
     psc = run.to_psc()
+    reference = ReferenceGSlim(sc, settings)
+    reference.run(1)
+    other = reference.to_psc()  # the Python reference gives the same bits
+    assert psc.root == other.root and psc.splits == other.splits
+    assert np.array_equal(run.psc_vertex_ids(), reference.psc_vertex_ids())
     assert len(psc.splits) == sc.n_vertices - 1
     state = Replay(psc.root)
     assert_valid(state)

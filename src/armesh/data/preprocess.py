@@ -33,7 +33,7 @@ from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
-           "verify_shards", "ShardError", "code_version"]
+           "verify_shards", "ShardError", "code_version", "code_files"]
 
 UNIT_SIZE = 16  # shapes per stage-1 work unit
 
@@ -70,14 +70,22 @@ class PreprocessSettings:
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def code_version() -> str:
-    """Package version plus a hash of the modules that make tokens: editing GSlim, the
-    layout or the BPE changes every cache key, so no stale cache is ever reused."""
+def code_files() -> list[Path]:
+    """The sources that make tokens: geometry (the compiled core's C++ too), tokens and
+    the data pipeline."""
     root = Path(__file__).resolve().parents[1]
-    files = [*sorted((root / "geometry").rglob("*.py")), *sorted((root / "tokens").rglob("*.py")),
-             *(root / "data" / name for name in ("procedural.py", "sources.py", "preprocess.py"))]
+    geometry = [p for p in (root / "geometry").rglob("*") if p.suffix in (".py", ".cpp", ".hpp")]
+    return [*sorted(geometry), *sorted((root / "tokens").rglob("*.py")),
+            *(root / "data" / name for name in ("procedural.py", "sources.py", "preprocess.py"))]
+
+
+def code_version() -> str:
+    """Package version plus a hash of the modules that make tokens: editing GSlim (in
+    Python or C++), the layout or the BPE changes every cache key, so no stale cache is
+    ever reused."""
+    root = Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
-    for path in files:
+    for path in code_files():
         digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
     return f"{__version__}+{digest.hexdigest()[:12]}"
 

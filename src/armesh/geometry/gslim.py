@@ -28,6 +28,12 @@ pairs whose endpoint stars are small, then shorter pairs. This keeps stars, and 
 token counts, small at no measurable loss of accuracy. "short-edge" uses the length
 only; "none" the pair ids only. `GSlimSettings.reference()` (exact costs, pair ids) is
 the setting in which our sequence equals libpsc's wherever its costs are well separated.
+
+Two implementations give the same output bit for bit: the compiled core (C++,
+geometry/csrc, the default) and the Python reference in this file (`ReferenceGSlim`),
+which runs where the core is not built (see geometry/core.py). To keep the bits equal,
+every floating-point expression here is written out term by term in the order the C++
+evaluates it (no NumPy reductions, whose summation order is NumPy's own).
 """
 
 from __future__ import annotations
@@ -38,11 +44,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex, triangle_edges
 from armesh.geometry.psc import PSC, Replay, Split, V0, V1, E0, E1, E2, E3, F0, F1, F2
 
-__all__ = ["GSlimSettings", "Collapse", "GSlim", "encode", "encode_with_ids", "simplify_to",
-           "vertex_quadrics", "edge_penalty_weights", "candidate_pairs"]
+__all__ = ["GSlimSettings", "Collapse", "GSlim", "ReferenceGSlim", "NativeGSlim", "encode",
+           "encode_with_ids", "simplify_to", "vertex_quadrics", "edge_penalty_weights",
+           "candidate_pairs"]
 
 INF = float("inf")
 TIE_BREAKS = ("small-star", "short-edge", "none")
@@ -81,6 +89,26 @@ class GSlimSettings:
 
 
 # --------------------------------------------------------------- quadrics
+# Vector arithmetic on (k, 3) arrays, written out so the order of every sum is fixed
+# (left to right, as the compiled core sums): np.sum / np.linalg.norm / einsum would sum
+# in an order of NumPy's choosing.
+def _dot(u, v):
+    return u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1] + u[:, 2] * v[:, 2]
+
+
+def _cross(u, v):
+    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)
+
+
+def _norm(u):
+    return np.sqrt(_dot(u, u))
+
+
+def _sharp_cos(sharp_angle_deg: float) -> float:
+    return math.cos(math.radians(sharp_angle_deg))
+
+
 def edge_penalty_weights(sc: SimplicialComplex, sharp_angle_deg: float = 45.0) -> np.ndarray:
     """Per-edge factor of the edge penalty: 1 for edges without exactly two triangles,
     (cos(theta0) - cos) / (cos(theta0) + 1) for sharp edges, 0 otherwise."""
@@ -89,7 +117,8 @@ def edge_penalty_weights(sc: SimplicialComplex, sharp_angle_deg: float = 45.0) -
     two = np.flatnonzero(counts == 2)
     if len(two) == 0:
         return weights
-    # the two triangles of each manifold edge, oriented consistently across it
+    # the two triangles of each manifold edge (the lower index first), oriented
+    # consistently across it
     n = max(sc.n_vertices, 1)
     tri_e = triangle_edges(sc.triangles)
     tri_keys = tri_e[:, 0] * n + tri_e[:, 1]
@@ -101,28 +130,27 @@ def edge_penalty_weights(sc: SimplicialComplex, sharp_angle_deg: float = 45.0) -
     c = sc.triangles[t1].sum(axis=1) - a - b
     d = sc.triangles[t2].sum(axis=1) - a - b
     p = sc.vertices
-    n1 = np.cross(p[b] - p[a], p[c] - p[a])
-    n2 = np.cross(p[a] - p[b], p[d] - p[b])
-    norms = np.linalg.norm(n1, axis=1) * np.linalg.norm(n2, axis=1)
+    n1 = _cross(p[b] - p[a], p[c] - p[a])
+    n2 = _cross(p[a] - p[b], p[d] - p[b])
+    norms = _norm(n1) * _norm(n2)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cos = np.where(norms > 0, (n1 * n2).sum(axis=1) / norms, 1.0)
-    cos0 = math.cos(math.radians(sharp_angle_deg))
+        cos = np.where(norms > 0, _dot(n1, n2) / norms, 1.0)
+    cos0 = _sharp_cos(sharp_angle_deg)
     sharp = cos < cos0
     weights[two[sharp]] = np.clip((cos0 - cos[sharp]) / (cos0 + 1.0), 0.0, 1.0)
     return weights
 
 
-def _pack(A, b, c):
-    """(k, 10) rows a00 a01 a02 a11 a12 a22 b0 b1 b2 c."""
-    return np.column_stack([A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 1, 1], A[:, 1, 2],
-                            A[:, 2, 2], b, c])
-
-
-def _fundamental(A, centers, scale):
-    A = A * scale[:, None, None]
-    b = -np.einsum("kij,kj->ki", A, centers)
-    c = np.einsum("ki,kij,kj->k", centers, A, centers)
-    return _pack(A, b, c)
+def _fundamental(a, centers, scale):
+    """(k, 10) rows a00 a01 a02 a11 a12 a22 b0 b1 b2 c of the quadric with A = a * scale
+    (a: (k, 6) upper triangles), b = -A p, c = p'Ap = -b'p about the centers p."""
+    a00, a01, a02, a11, a12, a22 = (a * scale[:, None]).T
+    x, y, z = centers.T
+    b0 = -(a00 * x + a01 * y + a02 * z)
+    b1 = -(a01 * x + a11 * y + a12 * z)
+    b2 = -(a02 * x + a12 * y + a22 * z)
+    c = -(b0 * x + b1 * y + b2 * z)
+    return np.column_stack([a00, a01, a02, a11, a12, a22, b0, b1, b2, c])
 
 
 def vertex_quadrics(sc: SimplicialComplex, settings: GSlimSettings) -> np.ndarray:
@@ -130,27 +158,30 @@ def vertex_quadrics(sc: SimplicialComplex, settings: GSlimSettings) -> np.ndarra
     wv, we, wf = settings.penalties
     p = sc.vertices
     q = np.zeros((sc.n_vertices, 10))
-    eye = np.eye(3)
     if wv > 0:
-        q += _fundamental(np.broadcast_to(eye, (len(p), 3, 3)), p, np.full(len(p), wv))
+        eye = np.broadcast_to([1.0, 0.0, 0.0, 1.0, 0.0, 1.0], (len(p), 6))
+        q += _fundamental(eye, p, np.full(len(p), wv))
     if we > 0 and sc.n_edges:
         weights = edge_penalty_weights(sc, settings.sharp_angle_deg) * we
         keep = weights > 0
         e = sc.edges[keep]
         vec = p[e[:, 1]] - p[e[:, 0]]
-        length = np.linalg.norm(vec, axis=1)
+        length = _norm(vec)
         d = vec / np.where(length > 0, length, 1.0)[:, None]
-        A = eye - d[:, :, None] * d[:, None, :]
-        qe = _fundamental(A, (p[e[:, 0]] + p[e[:, 1]]) / 2, length * weights[keep]) / 2
-        np.add.at(q, e[:, 0], qe)
+        dx, dy, dz = d.T
+        a = np.stack([1.0 - dx * dx, 0.0 - dx * dy, 0.0 - dx * dz, 1.0 - dy * dy,
+                      0.0 - dy * dz, 1.0 - dz * dz], axis=1)
+        qe = _fundamental(a, (p[e[:, 0]] + p[e[:, 1]]) / 2, length * weights[keep]) / 2
+        np.add.at(q, e[:, 0], qe)  # in index order, as the core adds them
         np.add.at(q, e[:, 1], qe)
     if wf > 0 and sc.n_triangles:
         t = sc.triangles
-        normal = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
-        double_area = np.linalg.norm(normal, axis=1)
-        nrm = normal / np.where(double_area > 0, double_area, 1.0)[:, None]
-        A = nrm[:, :, None] * nrm[:, None, :]
-        qf = _fundamental(A, p[t].mean(axis=1), double_area / 2 * wf) / 3
+        normal = _cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+        double_area = _norm(normal)
+        nx, ny, nz = (normal / np.where(double_area > 0, double_area, 1.0)[:, None]).T
+        a = np.stack([nx * nx, nx * ny, nx * nz, ny * ny, ny * nz, nz * nz], axis=1)
+        centers = (p[t[:, 0]] + p[t[:, 1]] + p[t[:, 2]]) / 3
+        qf = _fundamental(a, centers, double_area / 2 * wf) / 3
         for k in range(3):
             np.add.at(q, t[:, k], qf)
     return q
@@ -207,14 +238,45 @@ class Collapse:
     cost: float
 
 
-class GSlim:
-    """The mutable state of one simplification run; `run(stop_at)` collapses pairs."""
+def _check_input(sc: SimplicialComplex) -> None:
+    if sc.n_vertices == 0:
+        raise ValueError("cannot simplify an empty complex")
+    if not np.isfinite(sc.vertices).all():
+        raise ValueError("cannot simplify a complex with NaN or infinite coordinates")
+
+
+def _tie_tolerance(sc: SimplicialComplex, settings: GSlimSettings) -> float:
+    """Costs at or below this tie at zero: the setting relative to diagonal^4."""
+    diag = float(np.linalg.norm(np.ptp(sc.vertices, axis=0))) if sc.n_vertices > 1 else 1.0
+    return settings.tie_tolerance * max(diag, 1e-300) ** 4
+
+
+def _component_roots(sc: SimplicialComplex) -> np.ndarray:
+    """Union-find parents to start from: every vertex points at its component's lowest id."""
+    labels = sc.component_labels()
+    lowest = np.full(labels.max() + 1, sc.n_vertices, dtype=np.int64)
+    np.minimum.at(lowest, labels, np.arange(sc.n_vertices))
+    return lowest[labels]
+
+
+def _reconnect_pairs(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Index pairs joining the components `labels` of `points` (Delaunay edges), or every
+    pair when they form one component already."""
+    pairs = _cross_component_pairs(points, labels, True)
+    if len(pairs) == 0:
+        a, b = np.triu_indices(len(points), 1)
+        pairs = np.stack([a, b], axis=1)
+    return pairs
+
+
+class ReferenceGSlim:
+    """The Python reference: the mutable state of one simplification run; `run(stop_at)`
+    collapses pairs. The compiled core (NativeGSlim) computes the same, faster."""
 
     def __init__(self, sc: SimplicialComplex, settings: GSlimSettings = GSlimSettings()):
         self.settings = settings
+        _check_input(sc)
         n = sc.n_vertices
-        if n == 0:
-            raise ValueError("cannot simplify an empty complex")
         self.n_input = n
         self.pos = [tuple(p) for p in sc.vertices.tolist()]
         self.quad = vertex_quadrics(sc, settings).tolist()
@@ -229,10 +291,9 @@ class GSlim:
         self.alive = [True] * n
         self.n_alive = n
         self.version = [0] * n
-        self.component = sc.component_labels().tolist()  # union-find parents
+        self.component = _component_roots(sc).tolist()  # union-find parents
         self.cand = [dict() for _ in range(n)]  # v -> {x: (child0, child1)}
-        diag = float(np.linalg.norm(np.ptp(sc.vertices, axis=0))) if n > 1 else 1.0
-        self.tie_tol = settings.tie_tolerance * max(diag, 1e-300) ** 4
+        self.tie_tol = _tie_tolerance(sc, settings)
         self.tie_break = settings.tie_break
         self.cost_bins = settings.cost_bins_per_octave
         self.heap = []
@@ -313,8 +374,8 @@ class GSlim:
                 c2 = p if k == v else c
                 n1 = _normal(a2, b2, c2)
                 dot = n0[0] * n1[0] + n0[1] * n1[1] + n0[2] * n1[2]
-                norms = math.sqrt((n0[0] ** 2 + n0[1] ** 2 + n0[2] ** 2)
-                                  * (n1[0] ** 2 + n1[1] ** 2 + n1[2] ** 2))
+                norms = math.sqrt((n0[0] * n0[0] + n0[1] * n0[1] + n0[2] * n0[2])
+                                  * (n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2]))
                 if norms > 0.0 and dot < limit * norms:
                     return True
         return False
@@ -416,11 +477,7 @@ class GSlim:
         alive = [v for v in range(self.n_input) if self.alive[v]]
         points = np.array([self.pos[v] for v in alive])
         labels = np.array([self._root(v) for v in alive])
-        pairs = _cross_component_pairs(points, labels, True)
-        if len(pairs) == 0:  # all in one component yet no candidate: pair everything
-            a, b = np.triu_indices(len(alive), 1)
-            pairs = np.stack([a, b], axis=1)
-        for i, j in pairs.tolist():
+        for i, j in _reconnect_pairs(points, labels).tolist():
             a, b = sorted((alive[i], alive[j]))
             if b not in self.cand[a]:
                 self.cand[a][b] = self.cand[b][a] = (a, b)
@@ -502,8 +559,106 @@ def _replace3(tri, old, new):
     return _sorted3(new if i == old else i, new if j == old else j, new if k == old else k)
 
 
+# ---------------------------------------------------------- compiled core
+class NativeGSlim:
+    """The same run in the compiled core (geometry/csrc/gslim.cpp): the same interface as
+    ReferenceGSlim and the same output bit for bit. Only the Delaunay pairs between
+    components (scipy's Qhull) are made here."""
+
+    CHUNK = 50_000  # collapses per call: progress updates, and Ctrl-C between calls
+
+    def __init__(self, sc: SimplicialComplex, settings: GSlimSettings = GSlimSettings()):
+        _check_input(sc)
+        self.settings = settings
+        self.n_input = sc.n_vertices
+        self._run = core.native().GSlimRun(
+            np.ascontiguousarray(sc.vertices, dtype=np.float64),
+            np.ascontiguousarray(sc.edges, dtype=np.int64).reshape(-1, 2),
+            np.ascontiguousarray(sc.triangles, dtype=np.int64).reshape(-1, 3),
+            tuple(float(x) for x in settings.penalties), _sharp_cos(settings.sharp_angle_deg),
+            settings.flip_min_cos, settings.topology_penalty,
+            TIE_BREAKS.index(settings.tie_break), _tie_tolerance(sc, settings),
+            settings.cost_bins_per_octave)
+        if sc.n_vertices > 1:
+            labels = self._run.roots(np.arange(sc.n_vertices, dtype=np.int64))
+            if (labels != labels[0]).any():
+                cross = _cross_component_pairs(sc.vertices, labels, settings.joggle)
+                self._run.add_pairs(np.ascontiguousarray(cross, dtype=np.int64))
+
+    @property
+    def n_alive(self) -> int:
+        return self._run.n_alive
+
+    def run(self, stop_at: int = 1, progress=None) -> None:
+        """Collapse until `stop_at` vertices remain."""
+        while self._run.n_alive > stop_at:
+            before = self._run.n_alive
+            finished = self._run.run(stop_at, self.CHUNK)
+            if progress is not None:
+                progress.update(before - self._run.n_alive)
+            if not finished:
+                self._reconnect()
+
+    def _reconnect(self):
+        alive = self._run.alive_ids()
+        points = self._run.positions()[alive]
+        pairs = alive[_reconnect_pairs(points, self._run.roots(alive))]
+        self._run.add_pairs(np.ascontiguousarray(pairs, dtype=np.int64))
+
+    def current_complex(self) -> tuple[SimplicialComplex, np.ndarray]:
+        """The complex now, its vertices renumbered in input order; and their input ids."""
+        ids = self._run.alive_ids()
+        new_index = np.full(self.n_input, -1, dtype=np.int64)
+        new_index[ids] = np.arange(len(ids))
+        edges, triangles = self._run.current_simplices()
+        sc = SimplicialComplex.from_simplices(self._run.positions()[ids], new_index[edges],
+                                              new_index[triangles])
+        return sc, ids
+
+    def psc_vertex_ids(self) -> np.ndarray:
+        """PSC id of every input vertex: the root is 0, the k-th removed is n - 1 - k."""
+        if self.n_alive != 1:
+            raise ValueError("the run has not reached one vertex")
+        return self._run.psc_vertex_ids()
+
+    def to_psc(self) -> PSC:
+        """Reverse the collapses into vertex splits, with labels in libpsc's star order."""
+        if self.n_alive != 1:
+            raise ValueError("the run has not reached one vertex")
+        root, vsid, midpoint, offset, topo, topo_offsets = self._run.to_splits()
+        vsid, midpoint, offset = vsid.tolist(), midpoint.astype(bool).tolist(), offset.tolist()
+        topo, bounds = topo.tolist(), topo_offsets.tolist()
+        splits = [Split(vsid[i], midpoint[i], tuple(offset[i]),
+                        tuple(topo[bounds[i]:bounds[i + 1]])) for i in range(len(vsid))]
+        return PSC(tuple(float(x) for x in root), splits, {"gslim": self.settings.as_dict()})
+
+    @property
+    def collapses(self) -> list[Collapse]:
+        """The contractions so far, as ReferenceGSlim records them (for tests: slow)."""
+        r = self._run.collapse_records()
+        out = []
+        for k in range(len(r["s"])):
+            e0, e1 = r["edge_offsets"][k], r["edge_offsets"][k + 1]
+            f0, f1 = r["triangle_offsets"][k], r["triangle_offsets"][k + 1]
+            edge_labels = dict(zip(r["edge_far"][e0:e1].tolist(), r["edge_labels"][e0:e1].tolist()))
+            triangle_labels = dict(zip(map(tuple, r["triangle_far"][f0:f1].tolist()),
+                                       r["triangle_labels"][f0:f1].tolist()))
+            out.append(Collapse(int(r["s"][k]), int(r["t"][k]), bool(r["midpoint"][k]),
+                                tuple(r["position"][k].tolist()), tuple(r["offset"][k].tolist()),
+                                int(r["vertex_label"][k]), edge_labels, triangle_labels,
+                                float(r["cost"][k])))
+        return out
+
+
+def GSlim(sc: SimplicialComplex, settings: GSlimSettings = GSlimSettings()):
+    """A run in the selected implementation (geometry/core.py): NativeGSlim where the
+    compiled core is built, else ReferenceGSlim."""
+    cls = NativeGSlim if core.native() is not None else ReferenceGSlim
+    return cls(sc, settings)
+
+
 # ------------------------------------------------------------- front ends
-def _run(sc: SimplicialComplex, settings: GSlimSettings, stop_at: int, progress: bool) -> GSlim:
+def _run(sc: SimplicialComplex, settings: GSlimSettings, stop_at: int, progress: bool):
     run = GSlim(sc, settings)
     bar = None
     if progress and sc.n_vertices - stop_at >= 2000:

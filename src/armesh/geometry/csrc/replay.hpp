@@ -1,0 +1,53 @@
+// A progressive simplicial complex being refined split by split, with libpsc's simplex
+// numbering (geometry/psc.py's Replay, which documents the rules).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "arrays.hpp"
+
+namespace armesh {
+
+enum Label : uint8_t { V0 = 0, V1, E0, E1, E2, E3, F0, F1, F2 };
+
+// The star of a vertex: its edge and triangle ids ascending, the far vertex of each
+// edge and the far pair of each triangle (in the triangle's stored order).
+struct Star {
+    std::vector<int64_t> edge_ids, triangle_ids, edge_others;
+    std::vector<std::array<int64_t, 2>> triangle_others;
+    size_t size() const { return 1 + edge_ids.size() + triangle_ids.size(); }
+};
+
+// Why `topo` does not fit `star` (empty when it fits): the rules of psc.check_labels.
+std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star);
+
+class Replay {
+public:
+    explicit Replay(const Vec3& root);
+
+    int64_t n_vertices() const { return static_cast<int64_t>(positions_.size()); }
+    void star(int64_t v, Star& out) const;
+    // Split vertex `s` (its star already in `star`); labels are trusted here.
+    void apply(int64_t s, bool midpoint, const Vec3& offset, const uint8_t* topo, const Star& star);
+
+    const std::vector<Vec3>& positions() const { return positions_; }
+    const std::vector<std::array<int64_t, 2>>& edges() const { return edges_; }
+    const std::vector<std::array<int64_t, 3>>& triangles() const { return triangles_; }
+    // Canonical rows (each sorted, rows in lexicographic order) of the current complex.
+    std::vector<std::array<int64_t, 2>> canonical_edges() const;
+    std::vector<std::array<int64_t, 3>> canonical_triangles() const;
+
+private:
+    void add_edge(int64_t u, int64_t v);
+    void add_triangle(int64_t u, int64_t v, int64_t w);
+
+    std::vector<Vec3> positions_;
+    std::vector<std::array<int64_t, 2>> edges_;
+    std::vector<std::array<int64_t, 3>> triangles_;
+    std::vector<std::vector<int64_t>> vertex_edges_, vertex_triangles_;  // ids, ascending
+};
+
+}  // namespace armesh
