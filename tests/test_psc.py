@@ -49,12 +49,12 @@ def test_e1_and_f1_keep_ids():
     assert sorted(state.edges[0]) == [1, 3]
 
 
-def test_vsid_out_of_range():
+def test_vsid_out_of_range(implementation):
     with pytest.raises(PSCError, match="vsid 3 out of range"):
         PSC((0, 0, 0), [Split(3, False, (1, 0, 0), (V1,))]).lod()
 
 
-def test_lod_arguments(two_triangles):
+def test_lod_arguments(two_triangles, implementation):
     psc = encode(two_triangles)
     assert psc.lod(n_vertices=1).n_vertices == 1
     assert psc.lod(ratio=0.5).n_vertices == 1 + round(0.5 * 3)
@@ -73,7 +73,7 @@ def test_iter_lods_counts(mixed_complex):
 
 
 @pytest.mark.parametrize("suffix", [".psc.jsonl", ".psc"])
-def test_file_round_trip(tmp_path, mixed_complex, suffix):
+def test_file_round_trip(tmp_path, mixed_complex, suffix, implementation):
     psc = encode(mixed_complex)
     path = tmp_path / f"x{suffix}"
     psc.save(path)
@@ -117,7 +117,7 @@ def _good_lines(tmp_path, sc):
     (lambda L: ['{"format": "other"}'] + L[1:], "not an armesh-psc file"),
     (lambda L: L[:1] + ['{"vsid": 0}'] + L[2:], "needs vsid"),
 ])
-def test_corrupt_jsonl(tmp_path, mixed_complex, mutate, needle):
+def test_corrupt_jsonl(tmp_path, mixed_complex, mutate, needle, implementation):
     path = _write_lines(tmp_path, mutate(_good_lines(tmp_path, mixed_complex)))
     with pytest.raises(PSCError, match=needle) as info:
         PSC.load(path)

@@ -46,7 +46,8 @@ import numpy as np
 
 from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex, triangle_edges
-from armesh.geometry.psc import PSC, Replay, Split, V0, V1, E0, E1, E2, E3, F0, F1, F2
+from armesh.geometry.psc import (PSC, Replay, Split, SplitArrays, SplitList, V0, V1, E0, E1,
+                                 E2, E3, F0, F1, F2)
 
 __all__ = ["GSlimSettings", "Collapse", "GSlim", "ReferenceGSlim", "NativeGSlim", "encode",
            "encode_with_ids", "simplify_to", "vertex_quadrics", "edge_penalty_weights",
@@ -626,10 +627,7 @@ class NativeGSlim:
         if self.n_alive != 1:
             raise ValueError("the run has not reached one vertex")
         root, vsid, midpoint, offset, topo, topo_offsets = self._run.to_splits()
-        vsid, midpoint, offset = vsid.tolist(), midpoint.astype(bool).tolist(), offset.tolist()
-        topo, bounds = topo.tolist(), topo_offsets.tolist()
-        splits = [Split(vsid[i], midpoint[i], tuple(offset[i]),
-                        tuple(topo[bounds[i]:bounds[i + 1]])) for i in range(len(vsid))]
+        splits = SplitList(SplitArrays(vsid, midpoint.astype(bool), offset, topo, topo_offsets))
         return PSC(tuple(float(x) for x in root), splits, {"gslim": self.settings.as_dict()})
 
     @property

@@ -22,16 +22,20 @@ This is the numbering of libpsc (the paper authors' code), so orders agree with 
 
 from __future__ import annotations
 
+import itertools
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.io import atomic_write
 
-__all__ = ["V0", "V1", "E0", "E1", "E2", "E3", "F0", "F1", "F2", "Split", "PSC",
+__all__ = ["V0", "V1", "E0", "E1", "E2", "E3", "F0", "F1", "F2", "Split", "SplitArrays",
+           "SplitList", "PSC",
            "PSCError", "Replay", "check_labels", "FORMAT_NAME", "FORMAT_VERSION",
            "FORBIDDEN_EDGE_LABELS", "PSC_SUFFIXES", "psc_format", "is_psc_path", "psc_stem",
            "LIBPSC_CODES", "LIBPSC_LABELS"]
@@ -82,6 +86,92 @@ class Split:
     def as_dict(self) -> dict:
         return {"vsid": self.vsid, "midpoint": self.midpoint,
                 "offset": list(self.offset), "topo": list(self.topo)}
+
+
+@dataclass(frozen=True, eq=False)
+class SplitArrays:
+    """Splits as flat arrays (what the compiled core reads and writes): split i has
+    vsid[i], midpoint[i], offset[i] and the labels topo[topo_offsets[i]:topo_offsets[i + 1]]."""
+
+    vsid: np.ndarray  # (k,) int64
+    midpoint: np.ndarray  # (k,) bool
+    offset: np.ndarray  # (k, 3) float64
+    topo: np.ndarray  # (sum of star sizes,) uint8
+    topo_offsets: np.ndarray  # (k + 1,) int64, starting at 0
+
+    def __len__(self) -> int:
+        return len(self.vsid)
+
+    @classmethod
+    def from_splits(cls, splits) -> "SplitArrays | None":
+        """The arrays of Split records; None where a record does not fit them (a label
+        outside 0..255, an offset that is not 3 numbers): the Python path judges those."""
+        if isinstance(splits, SplitList):
+            return splits.arrays
+        k = len(splits)
+        try:
+            offset = np.array([s.offset for s in splits], dtype=np.float64).reshape(k, 3)
+            vsid = np.fromiter((s.vsid for s in splits), dtype=np.int64, count=k)
+        except (ValueError, TypeError, OverflowError):
+            return None
+        lengths = np.fromiter((len(s.topo) for s in splits), dtype=np.int64, count=k)
+        topo = np.fromiter(itertools.chain.from_iterable(s.topo for s in splits), dtype=np.int64,
+                           count=int(lengths.sum()))
+        if len(topo) and (topo.min() < 0 or topo.max() > 255):
+            return None
+        offsets = np.zeros(k + 1, dtype=np.int64)
+        np.cumsum(lengths, out=offsets[1:])
+        midpoint = np.fromiter((bool(s.midpoint) for s in splits), dtype=bool, count=k)
+        return cls(vsid, midpoint, offset, topo.astype(np.uint8), offsets)
+
+    def native_args(self, root) -> tuple:
+        """The arguments the core's replay functions take, root first."""
+        return (tuple(float(x) for x in root), self.vsid, self.midpoint.view(np.uint8),
+                self.offset, self.topo, self.topo_offsets)
+
+
+class SplitList(Sequence):
+    """The splits of a SplitArrays as a sequence of Split records, made when read: a
+    PSC of a million splits keeps its arrays, not a million objects."""
+
+    def __init__(self, arrays: SplitArrays):
+        self.arrays = arrays
+
+    def __len__(self) -> int:
+        return len(self.arrays)
+
+    def _make(self, lo: int, hi: int) -> list:
+        a = self.arrays
+        vsid, midpoint = a.vsid[lo:hi].tolist(), a.midpoint[lo:hi].tolist()
+        offset, bounds = a.offset[lo:hi].tolist(), a.topo_offsets[lo:hi + 1].tolist()
+        topo = a.topo[bounds[0]:bounds[-1]].tolist() if hi > lo else []
+        base = bounds[0] if hi > lo else 0
+        return [Split(vsid[i], midpoint[i], tuple(offset[i]),
+                      tuple(topo[bounds[i] - base:bounds[i + 1] - base]))
+                for i in range(hi - lo)]
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            lo, hi, step = index.indices(len(self))
+            if step != 1:
+                return self._make(0, len(self))[index]
+            return self._make(lo, max(lo, hi))
+        i = range(len(self))[index]  # IndexError and negative indices as a list has them
+        return self._make(i, i + 1)[0]
+
+    def __iter__(self):
+        for lo in range(0, len(self), 4096):
+            yield from self._make(lo, min(lo + 4096, len(self)))
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, SplitList) and other.arrays is self.arrays:
+            return True
+        if not isinstance(other, (list, tuple, SplitList)) or len(other) != len(self):
+            return NotImplemented if not isinstance(other, Sequence) else False
+        return all(a == b for a, b in zip(self, other))
+
+    def __repr__(self) -> str:
+        return f"SplitList({len(self)} splits)"
 
 
 def check_labels(topo, star_edge_others, star_triangle_others) -> str | None:
@@ -263,7 +353,37 @@ class PSC:
         """The complex after the splits that give n_vertices (or a ratio of all splits)."""
         if n_vertices is None and ratio is None:
             ratio = 1.0
-        return self.replay(self.n_splits_for(n_vertices, ratio)).to_complex()
+        n_splits = self.n_splits_for(n_vertices, ratio)
+        native, arrays = core.native(), self.split_arrays()
+        if native is None or arrays is None:
+            return self.replay(n_splits).to_complex()
+        try:
+            vertices, edges, triangles = native.replay(*arrays.native_args(self.root), n_splits,
+                                                       True)
+        except ValueError as exc:
+            raise PSCError(str(exc)) from None
+        return SimplicialComplex(vertices, edges, triangles)  # canonical from the core
+
+    def split_arrays(self) -> SplitArrays | None:
+        """The splits as arrays (kept when the PSC holds a SplitList, made otherwise)."""
+        return SplitArrays.from_splits(self.splits)
+
+    def vsids(self) -> np.ndarray:
+        """(k,) int64: the vertex every split splits."""
+        if isinstance(self.splits, SplitList):
+            return self.splits.arrays.vsid
+        return np.array([s.vsid for s in self.splits], dtype=np.int64)
+
+    def level_sizes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(edges, triangles): their counts at every level, the root first."""
+        native, arrays = core.native(), self.split_arrays()
+        if native is None or arrays is None:
+            sizes = [(len(s.edges), len(s.triangles)) for s in self.iter_lods()]
+            return tuple(np.array(c, dtype=np.int64) for c in zip(*sizes))
+        try:
+            return native.level_sizes(*arrays.native_args(self.root))
+        except ValueError as exc:
+            raise PSCError(str(exc)) from None
 
     def iter_lods(self):
         """Yield the Replay state after every split (the root first): every LOD in turn."""
@@ -285,8 +405,11 @@ class PSC:
                 header = {"format": FORMAT_NAME, "version": FORMAT_VERSION,
                           "root": list(self.root), "n_splits": len(self.splits), **self.meta}
                 f.write(json.dumps(header) + "\n")
-                for split in self.splits:
-                    f.write(json.dumps(split.as_dict(), separators=(",", ":")) + "\n")
+                if isinstance(self.splits, SplitList):
+                    f.writelines(_jsonl_lines(self.splits.arrays))
+                else:
+                    for split in self.splits:
+                        f.write(json.dumps(split.as_dict(), separators=(",", ":")) + "\n")
         elif kind == "libpsc":
             with atomic_write(path, "w") as f:
                 _write_libpsc(f, self)
@@ -317,7 +440,14 @@ class PSC:
 
     def validate(self) -> None:
         """Replay every split with all checks; raises PSCError naming the first bad one."""
-        self.replay()
+        native, arrays = core.native(), self.split_arrays()
+        if native is None or arrays is None:
+            self.replay()
+            return
+        try:
+            native.replay(*arrays.native_args(self.root), len(arrays), True)
+        except ValueError as exc:
+            raise PSCError(str(exc)) from None
 
 
 def _parse_split(record, where: str) -> Split:
@@ -336,6 +466,49 @@ def _parse_split(record, where: str) -> Split:
     return Split(vsid, midpoint, offset, tuple(topo))
 
 
+def _jsonl_lines(a: SplitArrays):
+    """The split lines json.dumps(split.as_dict(), separators=(",", ":")) writes, made
+    from the arrays (floats as repr, as json writes them)."""
+    vsid, midpoint, offset = a.vsid.tolist(), a.midpoint.tolist(), a.offset.tolist()
+    topo, bounds = a.topo.tolist(), a.topo_offsets.tolist()
+    for i, (x, y, z) in enumerate(offset):
+        labels = ",".join(map(str, topo[bounds[i]:bounds[i + 1]]))
+        yield (f'{{"vsid":{vsid[i]},"midpoint":{"true" if midpoint[i] else "false"},'
+               f'"offset":[{x!r},{y!r},{z!r}],"topo":[{labels}]}}\n')
+
+
+def _fits_arrays(record) -> bool:
+    """A split record of exactly the types the arrays hold (ints, a bool, 3 floats)."""
+    try:
+        vsid, midpoint, offset, topo = (record["vsid"], record["midpoint"], record["offset"],
+                                        record["topo"])
+    except (KeyError, TypeError):
+        return False
+    return (type(vsid) is int and type(midpoint) is bool and type(offset) is list
+            and len(offset) == 3 and all(type(x) in (float, int) for x in offset)
+            and type(topo) is list and all(type(x) is int and 0 <= x <= 255 for x in topo))
+
+
+def _split_list(records) -> SplitList | None:
+    """The records as a SplitList, or None where one does not fit (the caller then parses
+    record by record, which names the bad line)."""
+    if not all(map(_fits_arrays, records)):
+        return None
+    k = len(records)
+    offset = np.array([r["offset"] for r in records], dtype=np.float64).reshape(k, 3)
+    if not np.isfinite(offset).all():
+        return None
+    lengths = np.fromiter((len(r["topo"]) for r in records), dtype=np.int64, count=k)
+    offsets = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    topo = np.fromiter(itertools.chain.from_iterable(r["topo"] for r in records),
+                       dtype=np.uint8, count=int(offsets[-1]))
+    return SplitList(SplitArrays(
+        np.fromiter((r["vsid"] for r in records), dtype=np.int64, count=k),
+        np.fromiter((r["midpoint"] for r in records), dtype=bool, count=k), offset, topo,
+        offsets))
+
+
 def _read_jsonl(path) -> PSC:
     with open(path, encoding="utf-8") as f:
         lines = f.read().splitlines()
@@ -347,15 +520,20 @@ def _read_jsonl(path) -> PSC:
         raise PSCError(f"{path}:1: not an {FORMAT_NAME} file")
     if header.get("version") != FORMAT_VERSION:
         raise PSCError(f"{path}:1: unsupported format version {header.get('version')}")
-    splits = []
-    for i, line in enumerate(lines[1:], 2):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            raise PSCError(f"{path}:{i}: split record is not JSON (truncated file?)") from None
-        splits.append(_parse_split(record, f"{path}:{i}"))
+    numbered = [(i, line) for i, line in enumerate(lines[1:], 2) if line.strip()]
+    splits = None
+    try:  # one parse of all records; any trouble: line by line, which names the line
+        splits = _split_list(json.loads("[" + ",".join(line for _, line in numbered) + "]"))
+    except (json.JSONDecodeError, RecursionError):
+        pass
+    if splits is None:
+        splits = []
+        for i, line in numbered:
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:
+                raise PSCError(f"{path}:{i}: split record is not JSON (truncated file?)") from None
+            splits.append(_parse_split(record, f"{path}:{i}"))
     expected = header.get("n_splits")
     if expected is not None and expected != len(splits):
         raise PSCError(f"{path}: header promises {expected} splits, file has {len(splits)} "

@@ -90,10 +90,9 @@ GSlimRun::GSlimRun(const ComplexView& sc, const GSlimOptions& options) : options
                       static_cast<int32_t>(t[2])};
         for (int32_t v : tri) tris_[v].push_back(tri);
     }
-    heap_.reserve(static_cast<size_t>(sc.n_edges) * 4);
+    pairs_.reserve(static_cast<size_t>(sc.n_edges));
     for (int64_t e = 0; e < sc.n_edges; ++e)
         add_candidate(static_cast<int32_t>(sc.edges[2 * e]), static_cast<int32_t>(sc.edges[2 * e + 1]));
-    std::make_heap(heap_.begin(), heap_.end(), EntryAfter());
 }
 
 int32_t GSlimRun::root(int32_t v) {
@@ -104,10 +103,29 @@ int32_t GSlimRun::root(int32_t v) {
     return v;
 }
 
+int32_t GSlimRun::new_pair(int32_t first, int32_t second) {
+    int32_t id;
+    if (!free_pairs_.empty()) {
+        id = free_pairs_.back();
+        free_pairs_.pop_back();
+    } else {
+        id = static_cast<int32_t>(pairs_.size());
+        pairs_.emplace_back();
+    }
+    pairs_[id] = {first, second, 2, 0.0};
+    return id;
+}
+
+void GSlimRun::free_pair(int32_t pair) {
+    heap_.remove(pair);
+    free_pairs_.push_back(pair);
+}
+
 void GSlimRun::add_candidate(int32_t a, int32_t b) {
-    cand_[a].push_back({b, a, b});
-    cand_[b].push_back({a, a, b});
-    heap_.push_back(entry(a, b, false));
+    const int32_t id = new_pair(a, b);
+    cand_[a].push_back({b, id});
+    cand_[b].push_back({a, id});
+    update(id, false);
 }
 
 void GSlimRun::add_pairs(const int64_t* pairs, int64_t count) {
@@ -122,12 +140,13 @@ void GSlimRun::add_pairs(const int64_t* pairs, int64_t count) {
                                        [&](const CandidateSlot& c) { return c.other == b; });
         if (known) continue;
         add_candidate(static_cast<int32_t>(a), static_cast<int32_t>(b));
-        std::push_heap(heap_.begin(), heap_.end(), EntryAfter());
     }
 }
 
 // ------------------------------------------------------------------ cost
-Entry GSlimRun::entry(int32_t a, int32_t b, bool infinite_cost) {
+void GSlimRun::update(int32_t id, bool infinite_cost) {
+    Pair& pair = pairs_[id];
+    const int32_t a = pair.first, b = pair.second;
     Quadric q;
     for (int i = 0; i < 10; ++i) q[i] = quad_[a][i] + quad_[b][i];
     const Vec3& pa = pos_[a];
@@ -141,27 +160,20 @@ Entry GSlimRun::entry(int32_t a, int32_t b, bool infinite_cost) {
     if (ca < best) { best = ca; where = 0; }
     if (options_.topology_penalty != 1.0 && root(a) != root(b)) best = best * options_.topology_penalty;
     if (infinite_cost) best = INF;
-    double key;
-    if (best <= options_.tie_tolerance) key = -INF;
-    else if (options_.cost_bins && best != INF) key = std::floor(std::log2(best) * options_.cost_bins);
-    else key = best;
-    Entry e{key, 0, 0.0, a, b, where, best, version_[a], version_[b]};
+    pair.where = where;
+    pair.cost = best;
+    PairKey key{0.0, 0.0, 0, a, b};
+    if (best <= options_.tie_tolerance) key.key = -INF;
+    else if (options_.cost_bins && best != INF) key.key = std::floor(std::log2(best) * options_.cost_bins);
+    else key.key = best;
     if (options_.tie_break != NO_TIE_KEY) {
         const double dx = pa[0] - pb[0], dy = pa[1] - pb[1], dz = pa[2] - pb[2];
-        e.length2 = dx * dx + dy * dy + dz * dz;
+        key.length2 = dx * dx + dy * dy + dz * dz;
         if (options_.tie_break == SMALL_STAR)
-            e.star_size = static_cast<int64_t>(nbr_[a].size() + nbr_[b].size() + tris_[a].size() +
-                                               tris_[b].size());
+            key.star_size = static_cast<int32_t>(nbr_[a].size() + nbr_[b].size() + tris_[a].size() +
+                                                 tris_[b].size());
     }
-    return e;
-}
-
-bool GSlimRun::valid(const Entry& e) const {
-    if (!alive_[e.a] || !alive_[e.b] || e.version_a != version_[e.a] || e.version_b != version_[e.b])
-        return false;
-    for (const CandidateSlot& c : cand_[e.a])
-        if (c.other == e.b) return c.first == e.a && c.second == e.b;
-    return false;
+    heap_.set(id, key);
 }
 
 // ------------------------------------------------------------- flip test
@@ -190,18 +202,17 @@ bool GSlimRun::run(int64_t stop_at, int64_t max_collapses) {
     int64_t done = 0;
     while (n_alive_ > stop_at && done < max_collapses) {
         if (heap_.empty()) return false;
-        std::pop_heap(heap_.begin(), heap_.end(), EntryAfter());
-        const Entry e = heap_.back();
-        heap_.pop_back();
-        if (!valid(e)) continue;
-        const int32_t s = e.where == 1 ? e.b : e.a, t = e.where == 1 ? e.a : e.b;
-        const Vec3 p = e.where == 2 ? midpoint(pos_[e.a], pos_[e.b]) : pos_[s];
-        if (e.cost != INF && flips(s, t, p)) {
-            heap_.push_back(entry(e.a, e.b, true));
-            std::push_heap(heap_.begin(), heap_.end(), EntryAfter());
+        const int32_t id = heap_.top();
+        heap_.pop();
+        const Pair pair = pairs_[id];
+        const int32_t s = pair.where == 1 ? pair.second : pair.first;
+        const int32_t t = pair.where == 1 ? pair.first : pair.second;
+        const Vec3 p = pair.where == 2 ? midpoint(pos_[pair.first], pos_[pair.second]) : pos_[s];
+        if (pair.cost != INF && flips(s, t, p)) {
+            update(id, true);  // postponed until one of its vertices changes
             continue;
         }
-        collapse(s, t, e.where == 2, p, e.cost);
+        collapse(s, t, pair.where == 2, p, pair.cost);
         ++done;
     }
     return true;
@@ -304,19 +315,19 @@ void GSlimRun::move_candidates(int32_t s, int32_t t) {
     for (const CandidateSlot& slot : of_t) {
         const int32_t x = slot.other;
         drop(cand_[x], t);
-        if (x == s) continue;
-        const bool clash = std::any_of(cs.begin(), cs.end(),
-                                       [&](const CandidateSlot& c) { return c.other == x; });
-        if (clash) continue;
-        const int32_t first = slot.first == t ? s : x, second = slot.first == t ? x : s;
-        cs.push_back({x, first, second});
-        cand_[x].push_back({s, first, second});
+        const bool clash = x == s || std::any_of(cs.begin(), cs.end(), [&](const CandidateSlot& c) {
+                               return c.other == x;
+                           });
+        if (clash) {
+            free_pair(slot.pair);
+            continue;
+        }
+        Pair& pair = pairs_[slot.pair];
+        if (pair.first == t) pair.first = s; else pair.second = s;
+        cs.push_back({x, slot.pair});
+        cand_[x].push_back({s, slot.pair});
     }
-    drop(cs, t);
-    for (const CandidateSlot& slot : cs) {
-        heap_.push_back(entry(slot.first, slot.second, false));
-        std::push_heap(heap_.begin(), heap_.end(), EntryAfter());
-    }
+    for (const CandidateSlot& slot : cs) update(slot.pair, false);
 }
 
 // ------------------------------------------------------------- results

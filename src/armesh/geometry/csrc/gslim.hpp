@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "arrays.hpp"
-#include "heap_entry.hpp"
+#include "pair_heap.hpp"
 #include "quadrics.hpp"
 #include "replay.hpp"
 
@@ -26,7 +26,14 @@ struct GSlimOptions {
 using Tri = std::array<int32_t, 3>;  // sorted ascending
 
 struct CandidateSlot {
-    int32_t other, first, second;  // the far vertex and the pair in its stored order
+    int32_t other, pair;  // the far vertex and the pair's id
+};
+
+// A candidate pair in its stored order, and where and at what cost it would collapse.
+struct Pair {
+    int32_t first, second;
+    int32_t where;  // 0: at first, 1: at second, 2: midpoint
+    double cost;
 };
 
 // One contraction and the labels of its reverse split (see gslim.Collapse).
@@ -78,8 +85,10 @@ public:
     SplitArrays to_splits() const;
 
 private:
-    Entry entry(int32_t a, int32_t b, bool infinite_cost);
-    bool valid(const Entry& e) const;
+    // Cost the pair (GSlim._entry) and move it in the heap.
+    void update(int32_t pair, bool infinite_cost);
+    int32_t new_pair(int32_t first, int32_t second);
+    void free_pair(int32_t pair);
     bool flips(int32_t s, int32_t t, const Vec3& p) const;
     void collapse(int32_t s, int32_t t, bool midpoint, const Vec3& p, double cost);
     void record_labels(int32_t s, int32_t t);
@@ -95,7 +104,9 @@ private:
     std::vector<uint8_t> alive_;
     std::vector<int32_t> version_, parent_;
     std::vector<std::vector<CandidateSlot>> cand_;
-    std::vector<Entry> heap_;
+    std::vector<Pair> pairs_;
+    std::vector<int32_t> free_pairs_;
+    PairHeap heap_;
     int64_t n_alive_ = 0;
     std::vector<CollapseRecord> collapses_;
     std::vector<int32_t> edge_far_;

@@ -12,6 +12,8 @@
 
 #include "gslim.hpp"
 #include "quadrics.hpp"
+#include "splits.hpp"
+#include "timeline.hpp"
 
 namespace nb = nanobind;
 using namespace armesh;
@@ -141,6 +143,82 @@ nb::tuple splits_to_python(SplitArrays&& sp) {
                           to_numpy(std::move(sp.topo_offsets)));
 }
 
+template <class T>
+using Column = nb::ndarray<const T, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using Offsets = nb::ndarray<const double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+
+SplitView split_view(std::array<double, 3> root, const Column<int64_t>& vsid,
+                     const Column<uint8_t>& midpoint, const Offsets& offset,
+                     const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets) {
+    const size_t k = vsid.shape(0);
+    require(midpoint.shape(0) == k && offset.shape(0) == k && topo_offsets.shape(0) == k + 1,
+            "split arrays disagree in length (vsid, midpoint, offset: k; topo_offsets: k + 1)");
+    SplitView sp{root, vsid.data(), midpoint.data(), offset.data(), topo.data(),
+                 topo_offsets.data(), static_cast<int64_t>(k)};
+    for (size_t i = 0; i <= k; ++i) {
+        const int64_t o = sp.topo_offsets[i];
+        if (o < 0 || o > static_cast<int64_t>(topo.shape(0)))
+            fail("topo_offsets[" + std::to_string(i) + "] lies outside topo");
+    }
+    check_split_view(sp);
+    return sp;
+}
+
+nb::tuple py_replay(std::array<double, 3> root, const Column<int64_t>& vsid,
+                    const Column<uint8_t>& midpoint, const Offsets& offset,
+                    const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets,
+                    int64_t n_splits, bool check) {
+    const SplitView sp = split_view(root, vsid, midpoint, offset, topo, topo_offsets);
+    require(0 <= n_splits && n_splits <= sp.n_splits, "n_splits out of range");
+    Replay state(sp.root);
+    replay_splits(sp, n_splits, state, check);
+    std::vector<double> vertices;
+    vertices.reserve(3 * state.positions().size());
+    for (const Vec3& p : state.positions()) vertices.insert(vertices.end(), p.begin(), p.end());
+    return nb::make_tuple(to_numpy(std::move(vertices), 3), rows_to_numpy(state.canonical_edges()),
+                          rows_to_numpy(state.canonical_triangles()));
+}
+
+nb::tuple py_level_sizes(std::array<double, 3> root, const Column<int64_t>& vsid,
+                         const Column<uint8_t>& midpoint, const Offsets& offset,
+                         const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets) {
+    const SplitView sp = split_view(root, vsid, midpoint, offset, topo, topo_offsets);
+    Replay state(sp.root);
+    std::vector<int64_t> n_edges{0}, n_triangles{0};
+    replay_splits(sp, sp.n_splits, state, true, [&](int64_t, const Star&) {
+        n_edges.push_back(static_cast<int64_t>(state.edges().size()));
+        n_triangles.push_back(static_cast<int64_t>(state.triangles().size()));
+    });
+    return nb::make_tuple(to_numpy(std::move(n_edges)), to_numpy(std::move(n_triangles)));
+}
+
+template <size_t W>
+void put_occurrences(nb::dict& out, const char* name, const char* prefix, Occurrences<W>&& occ,
+                     int64_t n_levels) {
+    for (auto& d : occ.death)
+        if (d < 0) d = n_levels;
+    out[name] = rows_to_numpy(occ.vertices);
+    out[(std::string(prefix) + "_birth").c_str()] = to_numpy(std::move(occ.birth));
+    out[(std::string(prefix) + "_death").c_str()] = to_numpy(std::move(occ.death));
+}
+
+nb::dict py_timeline(std::array<double, 3> root, const Column<int64_t>& vsid,
+                     const Column<uint8_t>& midpoint, const Offsets& offset,
+                     const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets) {
+    const SplitView sp = split_view(root, vsid, midpoint, offset, topo, topo_offsets);
+    Timeline tl = make_timeline(sp);
+    const int64_t n_levels = sp.n_splits + 1;
+    nb::dict out;
+    put_occurrences(out, "triangles", "triangle", std::move(tl.triangles), n_levels);
+    put_occurrences(out, "edges", "edge", std::move(tl.edges), n_levels);
+    out["position_level"] = to_numpy(std::move(tl.move_level));
+    out["position_vertex"] = to_numpy(std::move(tl.move_vertex));
+    out["positions"] = to_numpy(std::move(tl.move_position), 3);
+    out["n_edges"] = to_numpy(std::move(tl.n_edges));
+    out["n_triangles"] = to_numpy(std::move(tl.n_triangles));
+    return out;
+}
+
 }  // namespace
 
 NB_MODULE(_gslim_core, m) {
@@ -150,6 +228,20 @@ NB_MODULE(_gslim_core, m) {
     m.def("vertex_quadrics", &py_vertex_quadrics, nb::arg("vertices").noconvert(),
           nb::arg("edges").noconvert(), nb::arg("triangles").noconvert(), nb::arg("penalties"),
           nb::arg("sharp_cos"));
+
+    m.def("replay", &py_replay, nb::arg("root"), nb::arg("vsid").noconvert(),
+          nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
+          nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(), nb::arg("n_splits"),
+          nb::arg("check"),
+          "(vertices, canonical edges, canonical triangles) after the first n_splits splits.");
+    m.def("level_sizes", &py_level_sizes, nb::arg("root"), nb::arg("vsid").noconvert(),
+          nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
+          nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
+          "(edge count, triangle count) at every level, the root first.");
+    m.def("timeline", &py_timeline, nb::arg("root"), nb::arg("vsid").noconvert(),
+          nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
+          nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
+          "The viewer's occurrences and moves (see eval/viewer.py: timeline).");
 
     nb::class_<GSlimRun>(m, "GSlimRun")
         .def("__init__",

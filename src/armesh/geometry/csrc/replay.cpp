@@ -24,23 +24,54 @@ bool forbidden(uint8_t triangle_label, uint8_t edge_label) {
 
 }  // namespace
 
-std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star) {
+bool labels_fit(const uint8_t* topo, size_t n_topo, const Star& star) {
     const size_t n_e = star.edge_ids.size(), n_t = star.triangle_ids.size();
-    if (n_topo != 1 + n_e + n_t) return "topo length does not match the star";
-    if (topo[0] != V0 && topo[0] != V1) return "vertex label";
+    if (n_topo != 1 + n_e + n_t || topo[0] > V1) return false;
     for (size_t i = 0; i < n_e; ++i) {
         const uint8_t lab = topo[1 + i];
-        if (lab < E0 || lab > E3) return "edge label range";
-        if (lab == E3 && topo[0] == V0) return "rule 1";
+        if (lab < E0 || lab > E3 || (lab == E3 && topo[0] == V0)) return false;
     }
     for (size_t j = 0; j < n_t; ++j) {
         const uint8_t lab = topo[1 + n_e + j];
-        if (lab < F0 || lab > F2) return "triangle label range";
+        if (lab < F0 || lab > F2) return false;
         for (int64_t other : star.triangle_others[j]) {
             size_t k = 0;
             while (k < n_e && star.edge_others[k] != other) ++k;
-            if (k == n_e) return "triangle without its edge";
-            if (forbidden(lab, topo[1 + k])) return "rules 2-4";
+            if (k == n_e || forbidden(lab, topo[1 + k])) return false;
+        }
+    }
+    return true;
+}
+
+std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star) {
+    using std::to_string;
+    const size_t n_e = star.edge_ids.size(), n_t = star.triangle_ids.size();
+    if (n_topo != 1 + n_e + n_t)
+        return "topo has " + to_string(n_topo) + " labels but the star has 1 vertex, " +
+               to_string(n_e) + " edges and " + to_string(n_t) + " triangles";
+    if (topo[0] != V0 && topo[0] != V1)
+        return "vertex label " + to_string(topo[0]) + " is not V0 (0) or V1 (1)";
+    for (size_t i = 0; i < n_e; ++i) {
+        const uint8_t lab = topo[1 + i];
+        if (lab < E0 || lab > E3)
+            return "edge label " + to_string(lab) + " at star edge " + to_string(i) +
+                   " is not in E0..E3 (2..5)";
+        if (lab == E3 && topo[0] == V0)
+            return "rule 1: star edge " + to_string(i) + " is E3 but the vertex is V0";
+    }
+    for (size_t j = 0; j < n_t; ++j) {
+        const uint8_t lab = topo[1 + n_e + j];
+        if (lab < F0 || lab > F2)
+            return "triangle label " + to_string(lab) + " at star triangle " + to_string(j) +
+                   " is not in F0..F2 (6..8)";
+        for (int64_t other : star.triangle_others[j]) {
+            size_t k = 0;
+            while (k < n_e && star.edge_others[k] != other) ++k;
+            if (k == n_e) return "star triangle " + to_string(j) + " has no star edge to " + to_string(other);
+            if (forbidden(lab, topo[1 + k]))
+                return "rule " + to_string(lab - F0 + 2) + ": star triangle " + to_string(j) +
+                       " is F" + to_string(lab - F0) + " but its edge to vertex " +
+                       to_string(other) + " is E" + to_string(topo[1 + k] - E0);
         }
     }
     return {};
@@ -114,21 +145,34 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
     }
 }
 
+namespace {
+
+// Rows sorted within, then in lexicographic order, duplicates dropped: a counting sort
+// by the first vertex, then a sort of each (short) bucket.
+template <size_t W>
+std::vector<std::array<int64_t, W>> canonical(std::vector<std::array<int64_t, W>> rows,
+                                              int64_t n_vertices) {
+    for (auto& r : rows) std::sort(r.begin(), r.end());
+    std::vector<int64_t> start(n_vertices + 1, 0);
+    for (const auto& r : rows) ++start[r[0] + 1];
+    for (int64_t v = 0; v < n_vertices; ++v) start[v + 1] += start[v];
+    std::vector<std::array<int64_t, W>> out(rows.size());
+    std::vector<int64_t> fill(start.begin(), start.end() - 1);
+    for (const auto& r : rows) out[fill[r[0]]++] = r;
+    for (int64_t v = 0; v < n_vertices; ++v)
+        if (start[v + 1] - start[v] > 1) std::sort(out.begin() + start[v], out.begin() + start[v + 1]);
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+}
+
+}  // namespace
+
 std::vector<std::array<int64_t, 2>> Replay::canonical_edges() const {
-    std::vector<std::array<int64_t, 2>> rows(edges_);
-    for (auto& r : rows)
-        if (r[0] > r[1]) std::swap(r[0], r[1]);
-    std::sort(rows.begin(), rows.end());
-    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
-    return rows;
+    return canonical(edges_, n_vertices());
 }
 
 std::vector<std::array<int64_t, 3>> Replay::canonical_triangles() const {
-    std::vector<std::array<int64_t, 3>> rows(triangles_);
-    for (auto& r : rows) std::sort(r.begin(), r.end());
-    std::sort(rows.begin(), rows.end());
-    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
-    return rows;
+    return canonical(triangles_, n_vertices());
 }
 
 }  // namespace armesh

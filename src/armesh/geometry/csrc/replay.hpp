@@ -21,7 +21,9 @@ struct Star {
     size_t size() const { return 1 + edge_ids.size() + triangle_ids.size(); }
 };
 
-// Why `topo` does not fit `star` (empty when it fits): the rules of psc.check_labels.
+// Whether `topo` fits `star` (the rules of psc.check_labels), fast; and why not (empty
+// when it fits), worded as psc.check_labels words it.
+bool labels_fit(const uint8_t* topo, size_t n_topo, const Star& star);
 std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star);
 
 class Replay {

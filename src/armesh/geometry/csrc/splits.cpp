@@ -1,0 +1,41 @@
+#include "splits.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace armesh {
+
+void check_split_view(const SplitView& sp) {
+    for (double x : sp.root) require(std::isfinite(x), "root must be 3 finite numbers");
+    if (sp.topo_offsets[0] != 0) fail("topo_offsets must start at 0");
+    for (int64_t i = 0; i < sp.n_splits; ++i) {
+        if (sp.topo_offsets[i + 1] <= sp.topo_offsets[i])
+            fail("split " + std::to_string(i) + ": no labels (topo_offsets must increase)");
+        for (int k = 0; k < 3; ++k)
+            if (!std::isfinite(sp.offset[3 * i + k]))
+                fail("split " + std::to_string(i) + ": offset is not finite");
+    }
+}
+
+void replay_splits(const SplitView& sp, int64_t n, Replay& state, bool check,
+                   const std::function<void(int64_t, const Star&)>& after) {
+    Star star;
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t s = sp.vsid[i], t = state.n_vertices();
+        if (s < 0 || s >= t)
+            fail("split " + std::to_string(i) + ": vsid " + std::to_string(s) +
+                 " out of range (the complex has " + std::to_string(t) + " vertices)");
+        state.star(s, star);
+        const uint8_t* topo = sp.topo + sp.topo_offsets[i];
+        const size_t n_topo = static_cast<size_t>(sp.topo_offsets[i + 1] - sp.topo_offsets[i]);
+        if ((check || n_topo != star.size()) && !labels_fit(topo, n_topo, star))
+            fail("split " + std::to_string(i) + ": split of vertex " + std::to_string(s) + ": " +
+                 check_labels(topo, n_topo, star));
+        const double* d = sp.offset + 3 * i;
+        state.apply(s, sp.midpoint[i] != 0, {d[0], d[1], d[2]}, topo, star);
+        if (after) after(i, star);
+    }
+}
+
+}  // namespace armesh
