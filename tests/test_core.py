@@ -13,6 +13,7 @@ from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.gslim import (GSlimSettings, NativeGSlim, ReferenceGSlim, edge_penalty_weights,
                                    encode, vertex_quadrics)
 from armesh.geometry.io import load
+from armesh.geometry.psc import E0, E1, E3, F0, PSC, V0, V1, PSCError, Split, SplitArrays, SplitList
 
 from conftest import ALL_MESHES, SMALL_MESHES, mesh_id
 
@@ -102,6 +103,69 @@ def test_reconnect_joins_far_points_the_same_way():
     assert_same_psc(ours.to_psc(), reference.to_psc())
 
 
+# ------------------------------------------------------------------ replay
+@pytest.mark.parametrize("path", SMALL_MESHES, ids=mesh_id)
+def test_lod_and_level_sizes_as_the_reference(path):
+    psc = encode(load(path)[0])
+    for ratio in (0.0, 0.05, 0.3, 0.77, 1.0):
+        ours = psc.lod(ratio=ratio)
+        with core.use("python"):
+            reference = psc.lod(ratio=ratio)
+        assert np.array_equal(bits(ours.vertices), bits(reference.vertices))
+        assert np.array_equal(ours.edges, reference.edges)
+        assert np.array_equal(ours.triangles, reference.triangles)
+    sizes = psc.level_sizes()
+    with core.use("python"):
+        expected = psc.level_sizes()
+    assert all(np.array_equal(a, b) for a, b in zip(sizes, expected, strict=True))
+
+
+def test_split_list_reads_as_a_list_of_splits(mixed_complex):
+    psc = encode(mixed_complex)
+    assert isinstance(psc.splits, SplitList)
+    records = list(psc.splits)
+    assert psc.splits == records and records == psc.splits and psc.splits[-1] == records[-1]
+    assert psc.splits[2:5] == records[2:5] and psc.splits[::2] == records[::2]
+    with pytest.raises(IndexError):
+        psc.splits[len(records)]
+    assert SplitList(SplitArrays.from_splits(records)) == records
+    assert np.array_equal(psc.vsids(), [s.vsid for s in records])
+
+
+def test_jsonl_from_arrays_is_byte_identical(tmp_path):
+    psc = encode(load(SMALL_MESHES[0])[0])
+    psc.save(tmp_path / "arrays.psc.jsonl")
+    PSC(psc.root, list(psc.splits), psc.meta).save(tmp_path / "records.psc.jsonl")
+    data = (tmp_path / "arrays.psc.jsonl").read_bytes()
+    assert data == (tmp_path / "records.psc.jsonl").read_bytes()
+    back = PSC.load(tmp_path / "arrays.psc.jsonl")
+    assert isinstance(back.splits, SplitList) and back.splits == psc.splits
+
+
+def test_labels_outside_a_byte_take_the_python_path():
+    psc = PSC((0.0, 0.0, 0.0), [Split(0, False, (1.0, 0.0, 0.0), (300,))])
+    with pytest.raises(PSCError, match="vertex label 300"):
+        psc.lod()
+
+
+@pytest.mark.parametrize("splits,needle", [
+    ([Split(0, False, (1.0, 0, 0), (V1,)), Split(2, False, (1.0, 0, 0), (V1,))], "vsid 2 out"),
+    ([Split(0, False, (1.0, 0, 0), (V0, 2))], "topo has 2 labels but the star"),
+    ([Split(0, False, (1.0, 0, 0), (V1,)), Split(0, False, (0, 1.0, 0), (V0, E3))],
+     "rule 1: star edge 0 is E3 but the vertex is V0"),
+    ([Split(0, False, (1.0, 0, 0), (V1,)), Split(0, False, (0, 1.0, 0), (V1, E3)),
+      Split(0, True, (0.1, 0.1, 0), (V1, E1, E0, F0))], "rule 2: star triangle 0 is F0"),
+])
+def test_replay_errors_read_as_the_reference(splits, needle):
+    psc = PSC((0.0, 0.0, 0.0), splits)
+    messages = []
+    for name in core.IMPLEMENTATIONS:
+        with core.use(name), pytest.raises(PSCError, match=needle) as info:
+            psc.lod()
+        messages.append(str(info.value))
+    assert len(set(messages)) == 1
+
+
 # ----------------------------------------------------------- malformed input
 V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float64)
 E = np.array([[0, 1], [0, 2], [1, 2]], dtype=np.int64)
@@ -147,6 +211,23 @@ def test_malformed_arguments_raise_python_errors():
         run.to_splits()
     with pytest.raises(ValueError, match="out of range"):
         run.roots(np.array([5], dtype=np.int64))
+
+
+def test_malformed_split_arrays_raise_python_errors():
+    args = SplitArrays.from_splits([Split(0, False, (1.0, 0.0, 0.0), (V1,))]).native_args((0, 0, 0))
+    root, vsid, midpoint, offset, topo, offsets = args
+    with pytest.raises(ValueError, match="disagree in length"):
+        native.replay(root, vsid, midpoint, offset, topo, np.array([0], np.int64), 1, True)
+    with pytest.raises(ValueError, match="outside topo"):
+        native.replay(root, vsid, midpoint, offset, topo, np.array([0, 9], np.int64), 1, True)
+    with pytest.raises(ValueError, match="n_splits out of range"):
+        native.replay(*args, 5, True)
+    with pytest.raises(TypeError):
+        native.replay(root, vsid.astype(np.int32), midpoint, offset, topo, offsets, 1, True)
+    with pytest.raises(ValueError, match="not finite"):
+        native.replay(root, vsid, midpoint, np.array([[np.nan, 0, 0]]), topo, offsets, 1, True)
+    with pytest.raises(ValueError, match="vsid -3 out of range"):
+        native.replay(root, np.array([-3]), midpoint, offset, topo, offsets, 1, True)
 
 
 def test_front_end_rejects_nan_in_both(implementation):
@@ -196,3 +277,17 @@ def test_cache_key_hashes_the_core_sources():
     csrc = Path(core.__file__).parent / "csrc"
     sources = {p.name for p in csrc.iterdir() if p.suffix in (".cpp", ".hpp")}
     assert {"gslim.cpp", "quadrics.cpp", "replay.cpp", "module.cpp"} <= sources <= names
+
+
+@pytest.mark.parametrize("path", SMALL_MESHES[:4], ids=mesh_id)
+def test_viewer_timeline_as_the_reference(path):
+    from armesh.eval.viewer import timeline
+
+    psc = encode(load(path)[0])
+    ours = timeline(psc)
+    with core.use("python"):
+        reference = timeline(psc)
+    assert ours.keys() == reference.keys()
+    for key in ours:
+        assert ours[key].dtype == reference[key].dtype, key
+        assert np.array_equal(ours[key], reference[key]), key
