@@ -1,12 +1,17 @@
-"""GSlim speed and memory per shared mesh, side by side with libpsc and a QSlim peer.
+"""GSlim speed and memory per shared mesh: the compiled core beside the Python
+reference, libpsc and a QSlim peer, in one run; and splits per second from 1k to 400k
+vertices (midpoint subdivisions of a shared mesh: flat regions, many exact ties).
 
-    python experiments/bench_gslim.py [--meshes suzanne fandisk ...]
+    python experiments/bench_gslim.py [--meshes suzanne fandisk ...] [--no-scaling]
 
-Each measurement runs in its own process (peak memory is that process's max RSS; libpsc
-may abort). libpsc gets our cleaned, normalized complex with its own recipe (1e-5
-jitter, weighted boundary and sharp edges). fast-simplification (QSlim) reduces the
-same mesh to 1% of its vertices (it cannot reach one vertex). Writes
-experiments/results/bench_gslim.md.
+Each measurement runs in its own process (peak memory is that process's max RSS;
+libpsc may abort). "ours" is the encode of a loaded complex to a PSC object
+(gslim.encode: setup, Delaunay pairs, collapse loop, reverse replay); the Delaunay pairs
+between components (scipy's Qhull) also get their own column. libpsc gets our cleaned,
+normalized complex with its own recipe (1e-5 jitter, weighted boundary and sharp
+edges), capped at 60 s. fast-simplification (QSlim) reduces the same arrays to 1% of
+their vertices (it cannot reach one vertex). The ratio columns divide times of the same
+run on the same machine. Writes experiments/results/bench_gslim.md.
 """
 
 from __future__ import annotations
@@ -20,22 +25,66 @@ import time
 
 from _shared import MESHES, ROOT, load_mesh, machine
 
+LIBPSC_CAP = 60
+SCALING_TARGETS = [1_000, 4_000, 16_000, 64_000, 250_000, 400_000]
+
+
+def subdivided(sc, min_vertices: int):
+    """Midpoint subdivisions (every triangle into four) until `min_vertices`."""
+    import numpy as np
+
+    from armesh.geometry.complex import SimplicialComplex
+
+    while sc.n_vertices < min_vertices:
+        t = sc.triangles
+        n, e = sc.n_vertices, sc.edges
+        mid = (sc.vertices[e[:, 0]] + sc.vertices[e[:, 1]]) / 2
+        key = e[:, 0] * n + e[:, 1]
+
+        def m(a, b):
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            return n + np.searchsorted(key, lo * n + hi)
+
+        ab, bc, ca = m(t[:, 0], t[:, 1]), m(t[:, 1], t[:, 2]), m(t[:, 2], t[:, 0])
+        tris = np.concatenate([np.stack(x, axis=1) for x in (
+            (t[:, 0], ab, ca), (ab, t[:, 1], bc), (ca, bc, t[:, 2]), (ab, bc, ca))])
+        sc = SimplicialComplex.from_simplices(np.concatenate([sc.vertices, mid]), None, tris)
+    return sc
+
+
+def mesh_for(name: str):
+    if name.startswith("sub:"):  # sub:MESH:N, the mesh subdivided to at least N vertices
+        _, base, target = name.split(":")
+        return subdivided(load_mesh(base), int(target))
+    return load_mesh(name)
+
 
 def worker(method: str, name: str) -> dict:
-    sc = load_mesh(name)
-    out = {"vertices": sc.n_vertices}
-    if method == "armesh":
-        from armesh.geometry.gslim import GSlim
+    sc = mesh_for(name)
+    out = {"vertices": sc.n_vertices, "triangles": sc.n_triangles}
+    if method in ("ours", "python"):
+        from armesh.geometry import core
+        from armesh.geometry.gslim import _cross_component_pairs, encode
 
-        t0 = time.perf_counter()
-        run = GSlim(sc)
-        t1 = time.perf_counter()
-        run.run(1)
-        t2 = time.perf_counter()
-        psc = run.to_psc()
-        t3 = time.perf_counter()
-        out.update(seconds=t3 - t0, setup=t1 - t0, loop=t2 - t1, to_psc=t3 - t2,
-                   tokens_per_vertex=psc.raw_tokens_per_vertex(), splits=len(psc.splits))
+        with core.use("native" if method == "ours" else "python"):
+            t0 = time.perf_counter()
+            psc = encode(sc)
+            out.update(seconds=time.perf_counter() - t0, splits=len(psc.splits))
+        labels = sc.component_labels()
+        out["components"] = int(labels.max() + 1)
+        if method == "ours" and labels.max() > 0:
+            t0 = time.perf_counter()
+            _cross_component_pairs(sc.vertices, labels, True)
+            out["qhull"] = time.perf_counter() - t0
+        if method == "ours":
+            times = []
+            for n_vertices in sorted({1, 2, sc.n_vertices // 10, sc.n_vertices // 2,
+                                      sc.n_vertices}):
+                t0 = time.perf_counter()
+                psc.lod(n_vertices=max(1, n_vertices))
+                times.append(time.perf_counter() - t0)
+            out["lod_max_ms"] = 1000 * max(times)
+            out["tokens_per_vertex"] = psc.raw_tokens_per_vertex()
     elif method == "libpsc":
         from armesh.geometry.libpsc import import_libpsc, libpsc_input
 
@@ -43,76 +92,108 @@ def worker(method: str, name: str) -> dict:
         args = libpsc_input(sc)
         t0 = time.perf_counter()
         ops, _ = libpsc.PSC(*args).simplify()
-        out.update(seconds=time.perf_counter() - t0, splits=len(ops),
-                   tokens_per_vertex=sum(9 + len(o["code"]) // 2 for o in ops) / (len(ops) + 1))
+        out.update(seconds=time.perf_counter() - t0, splits=len(ops))
     elif method == "qslim":
         import fast_simplification
 
         t0 = time.perf_counter()
-        points, faces = fast_simplification.simplify(sc.vertices, sc.triangles.astype("int32"),
-                                                     target_reduction=0.99)
-        out.update(seconds=time.perf_counter() - t0, faces_out=len(faces))
+        fast_simplification.simplify(sc.vertices, sc.triangles.astype("int32"),
+                                     target_reduction=0.99)
+        out["seconds"] = time.perf_counter() - t0
     out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
 
 
-def measure(method, name, timeout=300):
+def measure(method, name, timeout=600):
     try:
         proc = subprocess.run([sys.executable, __file__, "--worker", method, name],
                               capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return {"failed": f"no result after {timeout} s"}
+        return {"failed": f"over {timeout} s"}
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout).strip().splitlines()
-        return {"failed": (tail[-1] if tail else f"exit {proc.returncode}")[:120]}
+        return {"failed": (tail[-1] if tail else f"exit {proc.returncode}")[:80]}
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def fmt(x, spec=".2f"):
+def fmt(x, spec=".3f"):
     return "-" if x is None else format(x, spec)
+
+
+def ratio(a: dict, b: dict):
+    if "seconds" in a and "seconds" in b and b["seconds"] > 0:
+        return f"{a['seconds'] / b['seconds']:.1f}x"
+    return "-"
+
+
+def mesh_table(names) -> list[str]:
+    lines = [
+        "| mesh | vertices | components | ours s | splits/s | Qhull s | lod max ms | peak MB "
+        "| Python reference s | libpsc s | QSlim 1% s | ours / QSlim | Python / ours "
+        "| libpsc / ours |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in names:
+        ours, ref, qslim = measure("ours", name), measure("python", name), measure("qslim", name)
+        lib = measure("libpsc", name, timeout=LIBPSC_CAP)
+        print(name, ours, ref, lib, qslim, flush=True)
+        rate = ours["splits"] / ours["seconds"] if "seconds" in ours else None
+        lines.append("| " + " | ".join([
+            name, str(ours.get("vertices", "-")), str(ours.get("components", "-")),
+            fmt(ours.get("seconds")), fmt(rate, ".0f"), fmt(ours.get("qhull")),
+            fmt(ours.get("lod_max_ms"), ".1f"), fmt(ours.get("peak_mb"), ".0f"),
+            fmt(ref.get("seconds"), ".2f"),
+            fmt(lib.get("seconds"), ".2f") if "failed" not in lib else lib["failed"],
+            fmt(qslim.get("seconds")), ratio(ours, qslim), ratio(ref, ours),
+            ratio(lib, ours)]) + " |")
+    return lines
+
+
+def scaling_table(base: str) -> list[str]:
+    lines = ["| mesh | vertices | triangles | ours s | splits/s | peak MB | QSlim 1% s "
+             "| ours / QSlim |", "|---|---|---|---|---|---|---|---|"]
+    for target in SCALING_TARGETS:
+        name = f"sub:{base}:{target}"
+        ours, qslim = measure("ours", name), measure("qslim", name)
+        print(name, ours, qslim, flush=True)
+        rate = ours["splits"] / ours["seconds"] if "seconds" in ours else None
+        lines.append("| " + " | ".join([
+            f"{base} subdivided", str(ours.get("vertices", "-")), str(ours.get("triangles", "-")),
+            fmt(ours.get("seconds")), fmt(rate, ".0f"), fmt(ours.get("peak_mb"), ".0f"),
+            fmt(qslim.get("seconds")), ratio(ours, qslim)]) + " |")
+    return lines
 
 
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--meshes", nargs="*", default=MESHES)
+    parser.add_argument("--scaling-base", default="fandisk")
+    parser.add_argument("--no-scaling", action="store_true")
+    parser.add_argument("--note", default="", help="a line on the conditions of the run")
     parser.add_argument("--worker", nargs=2)
     parser.add_argument("--out", default=str(ROOT / "experiments" / "results" / "bench_gslim.md"))
     args = parser.parse_args()
     if args.worker:
         print(json.dumps(worker(*args.worker)))
         return
-    rows = []
-    for name in args.meshes:
-        ours, ref, qslim = (measure(m, name) for m in ("armesh", "libpsc", "qslim"))
-        rows.append((name, ours, ref, qslim))
-        print(name, ours, ref, qslim, flush=True)
     lines = [
-        "# GSlim benchmark: armesh vs libpsc (full encode to one vertex) and QSlim (to 1%)",
+        "# GSlim benchmark: the compiled core, the Python reference, libpsc, QSlim",
         "",
-        f"Command: `python experiments/bench_gslim.py` on {machine()}.",
-        "armesh times are setup (quadrics, Delaunay) + heap loop + PSC build; "
-        "peak = process max RSS.",
+        f"Command: `python experiments/bench_gslim.py` on {machine()}. {args.note}",
         "",
-        "| mesh | vertices | armesh s | splits/s | peak MB | libpsc s | libpsc peak MB | "
-        "speed-up | tokens/vertex armesh | tokens/vertex libpsc | QSlim 1% s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "ours = `gslim.encode` of a loaded complex to a PSC object (compiled core); Python "
+        "reference = the same encode in `ReferenceGSlim` (bit-identical output); libpsc "
+        f"capped at {LIBPSC_CAP} s; QSlim = fast-simplification to 1% of the vertices. "
+        "lod max ms = the slowest `PSC.lod(n)` for n in 1, 2, 10%, 50%, 100%. "
+        "Peak = the process's max RSS.",
+        "",
+        *mesh_table(args.meshes),
     ]
-    for name, ours, ref, qslim in rows:
-        timed = "seconds" in ref and "seconds" in ours
-        speedup = ref["seconds"] / ours["seconds"] if timed else None
-        lines.append("| " + " | ".join([
-            name, str(ours.get("vertices", "-")), fmt(ours.get("seconds")),
-            fmt(ours["splits"] / ours["seconds"], ".0f") if "seconds" in ours else "-",
-            fmt(ours.get("peak_mb"), ".0f"),
-            fmt(ref.get("seconds")) if "failed" not in ref else f"failed: {ref['failed']}",
-            fmt(ref.get("peak_mb"), ".0f"), fmt(speedup, ".1f") + "x" if speedup else "-",
-            fmt(ours.get("tokens_per_vertex")), fmt(ref.get("tokens_per_vertex")),
-            fmt(qslim.get("seconds"), ".3f")]) + " |")
-    detail = ["", "armesh phases (s): " + "; ".join(
-        f"{n} setup {o['setup']:.2f} loop {o['loop']:.2f} psc {o['to_psc']:.2f}"
-        for n, o, _, _ in rows if "setup" in o)]
+    if not args.no_scaling:
+        lines += ["", f"## Splits per second by size ({args.scaling_base}, midpoint "
+                  "subdivisions)", "", *scaling_table(args.scaling_base)]
     with open(args.out, "w") as f:
-        f.write("\n".join(lines + detail) + "\n")
+        f.write("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 
 

@@ -55,7 +55,7 @@ def ancestors(psc: PSC, n_vertices: int) -> np.ndarray:
     if not 1 <= n_vertices <= n:
         raise ValueError(f"n_vertices must lie in [1, {n}], got {n_vertices}")
     anc = np.zeros(n, dtype=np.int64)
-    anc[1:] = [split.vsid for split in psc.splits]
+    anc[1:] = psc.vsids()
     if np.any(anc[1:] >= np.arange(1, n)) or np.any(anc < 0):
         raise ValueError("PSC split i must split a vertex below i + 1")
     anc[:n_vertices] = np.arange(n_vertices)

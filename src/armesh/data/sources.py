@@ -149,8 +149,6 @@ def simplify_to_triangles(sc: SimplicialComplex, max_faces: int) -> SimplicialCo
     from armesh.geometry.gslim import encode
 
     psc = encode(sc)
-    best = 1
-    for state in psc.iter_lods():
-        if len(state.triangles) <= max_faces:
-            best = state.n_vertices
+    _, n_triangles = psc.level_sizes()
+    best = int(np.flatnonzero(n_triangles <= max_faces).max(initial=0)) + 1
     return _normalized(psc.lod(n_vertices=best))

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from armesh.geometry.io import atomic_write
+from armesh.geometry import core
 from armesh.geometry.psc import PSC, PSCError, Replay
 
 __all__ = ["at_level", "timeline", "viewer_html", "write_index", "write_viewer"]
@@ -128,6 +129,37 @@ def timeline(psc: PSC) -> dict:
       n_triangles, n_edges (n_vertices,): the counts at every level.
     Raises PSCError naming the first split that does not replay."""
     n = psc.n_vertices
+    native, arrays = core.native(), psc.split_arrays()
+    if native is not None and arrays is not None:
+        try:
+            raw = native.timeline(*arrays.native_args(psc.root))
+        except ValueError as exc:
+            raise PSCError(str(exc)) from None
+    else:
+        raw = _replayed_timeline(psc)
+    tri, tri_birth, tri_death = raw["triangles"], raw["triangle_birth"], raw["triangle_death"]
+    edge, edge_birth, edge_death = raw["edges"], raw["edge_birth"], raw["edge_death"]
+    wires, wire_birth, wire_death = _wires(edge, edge_birth, edge_death, tri, tri_birth,
+                                           tri_death, n)
+    points, point_birth, point_death = _uncovered(
+        np.arange(n), np.arange(n), np.full(n, n), edge.ravel(),
+        np.repeat(edge_birth, 2), np.repeat(edge_death, 2))
+    return {
+        "triangles": tri, "triangle_birth": tri_birth, "triangle_death": tri_death,
+        "edges": edge, "edge_birth": edge_birth, "edge_death": edge_death,
+        **dict(zip(("wires", "wire_birth", "wire_death"),
+                   _by_birth(wires, wire_birth, wire_death))),
+        **dict(zip(("points", "point_birth", "point_death"),
+                   _by_birth(points, point_birth, point_death))),
+        **{key: raw[key] for key in ("position_level", "position_vertex", "positions",
+                                     "n_triangles", "n_edges")},
+    }
+
+
+def _replayed_timeline(psc: PSC) -> dict:
+    """The occurrences, moves and counts of `timeline`, replayed in Python (the
+    reference of the compiled core's `timeline`)."""
+    n = psc.n_vertices
     state = Replay(psc.root)
     edges, triangles, moves = _Occurrences(), _Occurrences(), [(0, 0, state.positions[0])]
     n_edges, n_triangles, records = [0], [0], []
@@ -141,18 +173,9 @@ def timeline(psc: PSC) -> dict:
         n_triangles.append(len(state.triangles))
     tri, tri_birth, tri_death = triangles.arrays(3, n)
     edge, edge_birth, edge_death = edges.arrays(2, n)
-    wires, wire_birth, wire_death = _wires(edge, edge_birth, edge_death, tri, tri_birth,
-                                           tri_death, n)
-    points, point_birth, point_death = _uncovered(
-        np.arange(n), np.arange(n), np.full(n, n), edge.ravel(),
-        np.repeat(edge_birth, 2), np.repeat(edge_death, 2))
     return {
         "triangles": tri, "triangle_birth": tri_birth, "triangle_death": tri_death,
         "edges": edge, "edge_birth": edge_birth, "edge_death": edge_death,
-        **dict(zip(("wires", "wire_birth", "wire_death"),
-                   _by_birth(wires, wire_birth, wire_death))),
-        **dict(zip(("points", "point_birth", "point_death"),
-                   _by_birth(points, point_birth, point_death))),
         "position_level": np.array([m[0] for m in moves], dtype=np.int64),
         "position_vertex": np.array([m[1] for m in moves], dtype=np.int64),
         "positions": np.array([m[2] for m in moves], dtype=np.float64).reshape(-1, 3),

@@ -22,6 +22,7 @@ This is the numbering of libpsc (the paper authors' code), so orders agree with 
 
 from __future__ import annotations
 
+import gc
 import itertools
 import json
 from collections.abc import Sequence
@@ -522,10 +523,15 @@ def _read_jsonl(path) -> PSC:
         raise PSCError(f"{path}:1: unsupported format version {header.get('version')}")
     numbered = [(i, line) for i, line in enumerate(lines[1:], 2) if line.strip()]
     splits = None
+    collecting = gc.isenabled()
+    gc.disable()  # a million small dicts would start many full collections, all in vain
     try:  # one parse of all records; any trouble: line by line, which names the line
         splits = _split_list(json.loads("[" + ",".join(line for _, line in numbered) + "]"))
     except (json.JSONDecodeError, RecursionError):
         pass
+    finally:
+        if collecting:
+            gc.enable()
     if splits is None:
         splits = []
         for i, line in numbered:

@@ -7,7 +7,8 @@ namespace armesh {
 namespace {
 
 void insert_sorted(std::vector<int64_t>& ids, int64_t id) {
-    ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
+    if (ids.empty() || ids.back() < id) ids.push_back(id);  // a new simplex: the largest id
+    else ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
 }
 
 void erase_sorted(std::vector<int64_t>& ids, int64_t id) {
@@ -117,6 +118,8 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
     if (midpoint) positions_[s] = {ps[0] - d[0], ps[1] - d[1], ps[2] - d[2]};
     vertex_edges_.emplace_back();
     vertex_triangles_.emplace_back();
+    vertex_edges_.back().reserve(8);  // one allocation for a typical star, not four
+    vertex_triangles_.back().reserve(8);
     if (topo[0] == V1) add_edge(s, t);
     const size_t n_e = star.edge_ids.size();
     for (size_t k = 0; k < n_e; ++k) {
