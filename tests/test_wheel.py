@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -43,8 +44,16 @@ def installed(wheel, tmp_path_factory):
                            "--target", str(target), str(wheel)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    env = {**os.environ, "PYTHONPATH": str(target), "WANDB_MODE": "offline"}
+    # python -S with site-packages on PYTHONPATH: the environment's packages without its
+    # .pth hooks, so the checkout's editable install (a finder ahead of PYTHONPATH) stays
+    # out and the wheel is what imports, as in a plain install
+    paths = [str(target), sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(dict.fromkeys(paths)),
+           "WANDB_MODE": "offline"}
     return target, env, tmp_path_factory.mktemp("empty")
+
+
+PYTHON = [sys.executable, "-S"]
 
 
 def test_wheel_holds_the_configs_and_every_package(wheel):
@@ -66,7 +75,7 @@ def test_installed_wheel_is_the_one_imported(installed):
     target, env, cwd = installed
     code = ("import armesh, armesh.train as t; from armesh.geometry import core; "
             "print(armesh.__file__); print(t.CONF_DIR); assert core.native() is not None")
-    proc = subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env,
+    proc = subprocess.run([*PYTHON, "-c", code], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr[-3000:]
     package, conf = (Path(line).resolve() for line in proc.stdout.split())
@@ -77,7 +86,7 @@ def test_installed_wheel_is_the_one_imported(installed):
 @pytest.mark.parametrize("name", ["demo", "shapenet_pretrain"])
 def test_installed_wheel_composes_experiments(installed, name):
     _, env, cwd = installed
-    proc = subprocess.run([sys.executable, "-m", "armesh.train", f"+experiment={name}",
+    proc = subprocess.run([*PYTHON, "-m", "armesh.train", f"+experiment={name}",
                            "--cfg", "job"], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 0, proc.stderr[-3000:]
