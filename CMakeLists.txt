@@ -14,7 +14,7 @@ find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
 find_package(nanobind CONFIG REQUIRED)
 
 set(CORE src/armesh/geometry/csrc)
-nanobind_add_module(_gslim_core NB_STATIC
+nanobind_add_module(_gslim_core NB_STATIC NOMINSIZE
   ${CORE}/module.cpp ${CORE}/gslim.cpp ${CORE}/quadrics.cpp ${CORE}/replay.cpp
   ${CORE}/splits.cpp ${CORE}/timeline.cpp)
 # the Python reference and the core must round the same operations the same way: no

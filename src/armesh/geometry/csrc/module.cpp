@@ -175,8 +175,8 @@ nb::tuple py_replay(std::array<double, 3> root, const Column<int64_t>& vsid,
     std::vector<double> vertices;
     vertices.reserve(3 * state.positions().size());
     for (const Vec3& p : state.positions()) vertices.insert(vertices.end(), p.begin(), p.end());
-    return nb::make_tuple(to_numpy(std::move(vertices), 3), rows_to_numpy(state.canonical_edges()),
-                          rows_to_numpy(state.canonical_triangles()));
+    return nb::make_tuple(to_numpy(std::move(vertices), 3), to_numpy(state.canonical_edges(), 2),
+                          to_numpy(state.canonical_triangles(), 3));
 }
 
 nb::tuple py_level_sizes(std::array<double, 3> root, const Column<int64_t>& vsid,

@@ -6,16 +6,6 @@ namespace armesh {
 
 namespace {
 
-void insert_sorted(std::vector<int64_t>& ids, int64_t id) {
-    if (ids.empty() || ids.back() < id) ids.push_back(id);  // a new simplex: the largest id
-    else ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
-}
-
-void erase_sorted(std::vector<int64_t>& ids, int64_t id) {
-    auto it = std::lower_bound(ids.begin(), ids.end(), id);
-    if (it != ids.end() && *it == id) ids.erase(it);
-}
-
 // The edge labels a triangle label rules out for its edges through the split vertex.
 bool forbidden(uint8_t triangle_label, uint8_t edge_label) {
     if (triangle_label == F0) return edge_label == E1;
@@ -35,11 +25,8 @@ bool labels_fit(const uint8_t* topo, size_t n_topo, const Star& star) {
     for (size_t j = 0; j < n_t; ++j) {
         const uint8_t lab = topo[1 + n_e + j];
         if (lab < F0 || lab > F2) return false;
-        for (int64_t other : star.triangle_others[j]) {
-            size_t k = 0;
-            while (k < n_e && star.edge_others[k] != other) ++k;
-            if (k == n_e || forbidden(lab, topo[1 + k])) return false;
-        }
+        for (int32_t k : star.triangle_edges[j])
+            if (k < 0 || forbidden(lab, topo[1 + k])) return false;
     }
     return true;
 }
@@ -65,10 +52,10 @@ std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star) {
         if (lab < F0 || lab > F2)
             return "triangle label " + to_string(lab) + " at star triangle " + to_string(j) +
                    " is not in F0..F2 (6..8)";
-        for (int64_t other : star.triangle_others[j]) {
-            size_t k = 0;
-            while (k < n_e && star.edge_others[k] != other) ++k;
-            if (k == n_e) return "star triangle " + to_string(j) + " has no star edge to " + to_string(other);
+        for (int m = 0; m < 2; ++m) {
+            const int64_t other = star.triangle_others[j][m];
+            const int32_t k = star.triangle_edges[j][m];
+            if (k < 0) return "star triangle " + to_string(j) + " has no star edge to " + to_string(other);
             if (forbidden(lab, topo[1 + k]))
                 return "rule " + to_string(lab - F0 + 2) + ": star triangle " + to_string(j) +
                        " is F" + to_string(lab - F0) + " but its edge to vertex " +
@@ -78,103 +65,154 @@ std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star) {
     return {};
 }
 
-Replay::Replay(const Vec3& root) : positions_{root}, vertex_edges_(1), vertex_triangles_(1) {}
+Replay::Replay(const Vec3& root) : positions_{root}, star_slot_{-1} {
+    edges_of_.add_list(8);
+    triangles_of_.add_list(8);
+}
+
+void Replay::reserve(int64_t n_vertices, int64_t n_edges, int64_t n_triangles) {
+    positions_.reserve(static_cast<size_t>(n_vertices));
+    star_slot_.reserve(static_cast<size_t>(n_vertices));
+    edges_.reserve(static_cast<size_t>(n_edges));
+    triangles_.reserve(static_cast<size_t>(n_triangles));
+    // every edge is in two lists, every triangle in three; each new vertex's lists get
+    // room for its star, about as much again
+    edges_of_.reserve(n_vertices, 4 * n_edges + 8 * n_vertices);
+    triangles_of_.reserve(n_vertices, 6 * n_triangles + 8 * n_vertices);
+}
 
 void Replay::star(int64_t v, Star& out) const {
-    out.edge_ids = vertex_edges_[v];
-    out.triangle_ids = vertex_triangles_[v];
+    out.edge_ids.assign(edges_of_.begin(v), edges_of_.end(v));
+    out.triangle_ids.assign(triangles_of_.begin(v), triangles_of_.end(v));
     out.edge_others.clear();
     out.triangle_others.clear();
+    out.triangle_edges.clear();
     for (int64_t e : out.edge_ids) {
         const auto& [a, b] = edges_[e];
-        out.edge_others.push_back(a == v ? b : a);
+        const int64_t other = a == v ? b : a;
+        // the first edge to a vertex counts (two edges to one vertex: a corrupt complex)
+        if (star_slot_[other] < 0) star_slot_[other] = static_cast<int32_t>(out.edge_others.size());
+        out.edge_others.push_back(other);
     }
     for (int64_t f : out.triangle_ids) {
         const auto& [a, b, c] = triangles_[f];
-        out.triangle_others.push_back(a == v ? std::array<int64_t, 2>{b, c}
-                                      : b == v ? std::array<int64_t, 2>{a, c}
-                                               : std::array<int64_t, 2>{a, b});
+        const std::array<int64_t, 2> others = a == v ? std::array<int64_t, 2>{b, c}
+                                              : b == v ? std::array<int64_t, 2>{a, c}
+                                                       : std::array<int64_t, 2>{a, b};
+        out.triangle_others.push_back(others);
+        out.triangle_edges.push_back({star_slot_[others[0]], star_slot_[others[1]]});
     }
+    for (int64_t other : out.edge_others) star_slot_[other] = -1;
 }
 
 void Replay::add_edge(int64_t u, int64_t v) {
     const int64_t id = static_cast<int64_t>(edges_.size());
-    insert_sorted(vertex_edges_[u], id);
-    insert_sorted(vertex_edges_[v], id);
+    edges_of_.push_back(u, id);  // the largest id yet: appending keeps the lists ascending
+    edges_of_.push_back(v, id);
     edges_.push_back({u, v});
 }
 
 void Replay::add_triangle(int64_t u, int64_t v, int64_t w) {
     const int64_t id = static_cast<int64_t>(triangles_.size());
-    for (int64_t x : {u, v, w}) insert_sorted(vertex_triangles_[x], id);
+    for (int64_t x : {u, v, w}) triangles_of_.push_back(x, id);
     triangles_.push_back({u, v, w});
 }
 
+// psc.Replay.apply's effect, in an order that only ever appends to the id lists: the
+// simplices that move to the new vertex t keep their (older) ids, so t's lists are the
+// moved ids, ascending in star order, then the new ids; s keeps the rest of its star and
+// gets new ids after it. New simplices are numbered in the reference's order (the V1
+// edge, then per star edge its new edge and E3 triangle, then the F2 triangles).
 void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
                    const Star& star) {
     const int64_t t = n_vertices();
+    const size_t n_e = star.edge_ids.size(), n_t = star.triangle_ids.size();
     const Vec3 ps = positions_[s];
     positions_.push_back({ps[0] + d[0], ps[1] + d[1], ps[2] + d[2]});
     if (midpoint) positions_[s] = {ps[0] - d[0], ps[1] - d[1], ps[2] - d[2]};
-    vertex_edges_.emplace_back();
-    vertex_triangles_.emplace_back();
-    vertex_edges_.back().reserve(8);  // one allocation for a typical star, not four
-    vertex_triangles_.back().reserve(8);
-    if (topo[0] == V1) add_edge(s, t);
-    const size_t n_e = star.edge_ids.size();
+    star_slot_.push_back(-1);
+    // room for the whole star, so t's lists rarely move
+    edges_of_.add_list(static_cast<uint32_t>(std::min<size_t>(n_e + 2, 1u << 20)));
+    triangles_of_.add_list(static_cast<uint32_t>(std::min<size_t>(n_t + n_e + 2, 1u << 20)));
+    edges_of_.clear(s);
+    triangles_of_.clear(s);
     for (size_t k = 0; k < n_e; ++k) {
-        const int64_t e = star.edge_ids[k], a = star.edge_others[k];
-        const uint8_t lab = topo[1 + k];
-        if (lab == E1) {
-            edges_[e] = {t, a};
-            erase_sorted(vertex_edges_[s], e);
-            insert_sorted(vertex_edges_[t], e);
-        } else if (lab >= E2) {
-            add_edge(t, a);
-            if (lab == E3) add_triangle(s, t, a);
+        const int64_t e = star.edge_ids[k];
+        if (topo[1 + k] == E1) {
+            edges_[e] = {t, star.edge_others[k]};
+            edges_of_.push_back(t, e);
+        } else {
+            edges_of_.push_back(s, e);
         }
     }
-    for (size_t k = 0; k < star.triangle_ids.size(); ++k) {
+    for (size_t k = 0; k < n_t; ++k) {
         const int64_t f = star.triangle_ids[k];
-        const auto [a, b] = star.triangle_others[k];
-        const uint8_t lab = topo[1 + n_e + k];
-        if (lab == F1) {
+        if (topo[1 + n_e + k] == F1) {
+            const auto [a, b] = star.triangle_others[k];
             triangles_[f] = {t, a, b};
-            erase_sorted(vertex_triangles_[s], f);
-            insert_sorted(vertex_triangles_[t], f);
-        } else if (lab == F2) {
+            triangles_of_.push_back(t, f);
+        } else {
+            triangles_of_.push_back(s, f);
+        }
+    }
+    if (topo[0] == V1) add_edge(s, t);
+    for (size_t k = 0; k < n_e; ++k) {
+        const uint8_t lab = topo[1 + k];
+        if (lab >= E2) {
+            add_edge(t, star.edge_others[k]);
+            if (lab == E3) add_triangle(s, t, star.edge_others[k]);
+        }
+    }
+    for (size_t k = 0; k < n_t; ++k)
+        if (topo[1 + n_e + k] == F2) {
+            const auto [a, b] = star.triangle_others[k];
             add_triangle(t, a, b);
         }
-    }
 }
 
 namespace {
 
-// Rows sorted within, then in lexicographic order, duplicates dropped: a counting sort
-// by the first vertex, then a sort of each (short) bucket.
 template <size_t W>
-std::vector<std::array<int64_t, W>> canonical(std::vector<std::array<int64_t, W>> rows,
-                                              int64_t n_vertices) {
-    for (auto& r : rows) std::sort(r.begin(), r.end());
+void sort_row(std::array<int64_t, W>& r) {
+    if (r[0] > r[1]) std::swap(r[0], r[1]);
+    if constexpr (W == 3) {
+        if (r[1] > r[2]) std::swap(r[1], r[2]);
+        if (r[0] > r[1]) std::swap(r[0], r[1]);
+    }
+}
+
+// Rows sorted within, then in lexicographic order, repeats dropped, flat: a counting
+// sort by the first vertex, then a sort of each (short) bucket.
+template <size_t W>
+std::vector<int64_t> canonical(const std::vector<std::array<int64_t, W>>& rows,
+                               int64_t n_vertices) {
     std::vector<int64_t> start(n_vertices + 1, 0);
-    for (const auto& r : rows) ++start[r[0] + 1];
+    for (auto r : rows) {
+        sort_row(r);
+        ++start[r[0] + 1];
+    }
     for (int64_t v = 0; v < n_vertices; ++v) start[v + 1] += start[v];
-    std::vector<std::array<int64_t, W>> out(rows.size());
+    std::vector<std::array<int64_t, W>> sorted(rows.size());
     std::vector<int64_t> fill(start.begin(), start.end() - 1);
-    for (const auto& r : rows) out[fill[r[0]]++] = r;
+    for (auto r : rows) {
+        sort_row(r);
+        sorted[fill[r[0]]++] = r;
+    }
     for (int64_t v = 0; v < n_vertices; ++v)
-        if (start[v + 1] - start[v] > 1) std::sort(out.begin() + start[v], out.begin() + start[v + 1]);
-    out.erase(std::unique(out.begin(), out.end()), out.end());
-    return out;
+        if (start[v + 1] - start[v] > 1)
+            std::sort(sorted.begin() + start[v], sorted.begin() + start[v + 1]);
+    std::vector<int64_t> flat;
+    flat.reserve(W * sorted.size());
+    for (size_t i = 0; i < sorted.size(); ++i)
+        if (i == 0 || sorted[i] != sorted[i - 1]) flat.insert(flat.end(), sorted[i].begin(), sorted[i].end());
+    return flat;
 }
 
 }  // namespace
 
-std::vector<std::array<int64_t, 2>> Replay::canonical_edges() const {
-    return canonical(edges_, n_vertices());
-}
+std::vector<int64_t> Replay::canonical_edges() const { return canonical(edges_, n_vertices()); }
 
-std::vector<std::array<int64_t, 3>> Replay::canonical_triangles() const {
+std::vector<int64_t> Replay::canonical_triangles() const {
     return canonical(triangles_, n_vertices());
 }
 

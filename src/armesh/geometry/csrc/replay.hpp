@@ -8,16 +8,19 @@
 #include <vector>
 
 #include "arrays.hpp"
+#include "id_lists.hpp"
 
 namespace armesh {
 
 enum Label : uint8_t { V0 = 0, V1, E0, E1, E2, E3, F0, F1, F2 };
 
 // The star of a vertex: its edge and triangle ids ascending, the far vertex of each
-// edge and the far pair of each triangle (in the triangle's stored order).
+// edge and the far pair of each triangle (in the triangle's stored order), and where
+// each of that pair is among the edges' far vertices (its first position; -1: none).
 struct Star {
     std::vector<int64_t> edge_ids, triangle_ids, edge_others;
     std::vector<std::array<int64_t, 2>> triangle_others;
+    std::vector<std::array<int32_t, 2>> triangle_edges;
     size_t size() const { return 1 + edge_ids.size() + triangle_ids.size(); }
 };
 
@@ -31,6 +34,9 @@ public:
     explicit Replay(const Vec3& root);
 
     int64_t n_vertices() const { return static_cast<int64_t>(positions_.size()); }
+    // Room for a complex of these sizes (a hint): growing the arrays by doubling copied
+    // them and touched fresh pages again at every step.
+    void reserve(int64_t n_vertices, int64_t n_edges, int64_t n_triangles);
     void star(int64_t v, Star& out) const;
     // Split vertex `s` (its star already in `star`); labels are trusted here.
     void apply(int64_t s, bool midpoint, const Vec3& offset, const uint8_t* topo, const Star& star);
@@ -38,9 +44,10 @@ public:
     const std::vector<Vec3>& positions() const { return positions_; }
     const std::vector<std::array<int64_t, 2>>& edges() const { return edges_; }
     const std::vector<std::array<int64_t, 3>>& triangles() const { return triangles_; }
-    // Canonical rows (each sorted, rows in lexicographic order) of the current complex.
-    std::vector<std::array<int64_t, 2>> canonical_edges() const;
-    std::vector<std::array<int64_t, 3>> canonical_triangles() const;
+    // Canonical rows (each sorted, rows in lexicographic order, no repeats) of the
+    // current complex, flat: 2 (3) ids per row.
+    std::vector<int64_t> canonical_edges() const;
+    std::vector<int64_t> canonical_triangles() const;
 
 private:
     void add_edge(int64_t u, int64_t v);
@@ -49,7 +56,10 @@ private:
     std::vector<Vec3> positions_;
     std::vector<std::array<int64_t, 2>> edges_;
     std::vector<std::array<int64_t, 3>> triangles_;
-    std::vector<std::vector<int64_t>> vertex_edges_, vertex_triangles_;  // ids, ascending
+    IdLists edges_of_, triangles_of_;  // per vertex: its edge (triangle) ids, ascending
+    // per vertex: its position among the far vertices of the star being read; -1 outside
+    // star() (an index there, so finding a triangle's edges costs no search)
+    mutable std::vector<int32_t> star_slot_;
 };
 
 }  // namespace armesh

@@ -20,6 +20,20 @@ void check_split_view(const SplitView& sp) {
 
 void replay_splits(const SplitView& sp, int64_t n, Replay& state, bool check,
                    const std::function<void(int64_t, const Star&)>& after) {
+    // the final sizes, from the labels alone (what each split adds), so the state's
+    // arrays are allocated once
+    int64_t n_edges = static_cast<int64_t>(state.edges().size());
+    int64_t n_triangles = static_cast<int64_t>(state.triangles().size());
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t end = sp.topo_offsets[i + 1];
+        n_edges += sp.topo[sp.topo_offsets[i]] == V1;
+        for (int64_t j = sp.topo_offsets[i] + 1; j < end; ++j) {
+            const uint8_t lab = sp.topo[j];
+            n_edges += lab == E2 || lab == E3;
+            n_triangles += lab == E3 || lab == F2;
+        }
+    }
+    state.reserve(state.n_vertices() + n, n_edges, n_triangles);
     Star star;
     for (int64_t i = 0; i < n; ++i) {
         const int64_t s = sp.vsid[i], t = state.n_vertices();
