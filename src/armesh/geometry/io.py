@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex, canonical_rows
 
 __all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "clean",
@@ -162,6 +163,18 @@ def _obj_index(token: str, n_vertices: int, path, line_no: int) -> int:
 
 
 def _read_obj(path):
+    """The compiled reader (geometry/csrc/obj_reader.cpp) where it applies: plain ASCII
+    files without errors, the common case; else the reference below, which reads every
+    other form and words every error (the two give the same arrays where both read)."""
+    native = core.native()
+    if native is not None:
+        arrays = native.read_obj(Path(path).read_bytes())
+        if arrays is not None:
+            return arrays
+    return _read_obj_reference(path)
+
+
+def _read_obj_reference(path):
     vertices, edges, triangles = [], [], []
     with open(path, "r", encoding="utf-8", errors="replace") as f:
         for line_no, line in enumerate(f, 1):

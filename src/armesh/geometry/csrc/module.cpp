@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gslim.hpp"
+#include "obj_reader.hpp"
 #include "quadrics.hpp"
 #include "splits.hpp"
 #include "timeline.hpp"
@@ -219,6 +220,16 @@ nb::dict py_timeline(std::array<double, 3> root, const Column<int64_t>& vsid,
     return out;
 }
 
+// (vertices, edges, triangles) of an OBJ file's bytes, or None where the fast reader
+// does not apply (geometry/io.py then runs the reference reader, which words any error).
+nb::object py_read_obj(const nb::bytes& data) {
+    ObjArrays arrays;
+    if (!read_obj_fast(std::string_view(data.c_str(), data.size()), arrays)) return nb::none();
+    return nb::make_tuple(to_numpy(std::move(arrays.vertices), 3),
+                          to_numpy(std::move(arrays.edges), 2),
+                          to_numpy(std::move(arrays.triangles), 3));
+}
+
 }  // namespace
 
 NB_MODULE(_gslim_core, m) {
@@ -228,6 +239,10 @@ NB_MODULE(_gslim_core, m) {
     m.def("vertex_quadrics", &py_vertex_quadrics, nb::arg("vertices").noconvert(),
           nb::arg("edges").noconvert(), nb::arg("triangles").noconvert(), nb::arg("penalties"),
           nb::arg("sharp_cos"));
+
+    m.def("read_obj", &py_read_obj, nb::arg("data"),
+          "(vertices, edges, triangles) of an OBJ file's bytes as io._read_obj_reference "
+          "reads them, or None (an error, or a form only the reference reads).");
 
     m.def("replay", &py_replay, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
