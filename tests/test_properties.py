@@ -63,3 +63,23 @@ def test_every_prefix_is_valid_and_final_equals_input(sc, tie_break, penalties):
 def test_canonical_rows_idempotent(sc):
     assert np.array_equal(canonical_rows(sc.edges, 2), sc.edges)
     assert np.array_equal(canonical_rows(sc.triangles, 3), sc.triangles)
+
+
+def _canonical_rows_by_np_unique(rows, width):
+    """canonical_rows as it was written first: np.sort per row, np.unique(axis=0)."""
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1, width)
+    if len(rows) == 0:
+        return np.zeros((0, width), dtype=np.int64)
+    rows = np.sort(rows, axis=1)
+    return np.unique(rows[np.all(rows[:, 1:] != rows[:, :-1], axis=1)], axis=0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 4), st.sampled_from([3, 1000, 2 ** 20, 2 ** 40]), st.data())
+def test_canonical_rows_as_np_unique(width, span, data):
+    values = st.integers(-span, span)
+    rows = data.draw(st.lists(st.lists(values, min_size=width, max_size=width), max_size=30))
+    rows = np.array(rows, dtype=np.int64).reshape(-1, width)
+    got, want = canonical_rows(rows, width), _canonical_rows_by_np_unique(rows, width)
+    assert got.dtype == want.dtype and got.shape == want.shape
+    assert np.array_equal(got, want)

@@ -18,14 +18,45 @@ from scipy.sparse.csgraph import connected_components
 __all__ = ["SimplicialComplex", "canonical_rows", "triangle_edges"]
 
 
+def _sort_within(rows: np.ndarray) -> np.ndarray:
+    """Each row sorted: min/max networks for widths 2 and 3 (np.sort along a short axis
+    is a sort call per row, many times slower)."""
+    if rows.shape[1] == 2:
+        a, b = rows[:, 0], rows[:, 1]
+        return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    if rows.shape[1] == 3:
+        a, b, c = rows[:, 0], rows[:, 1], rows[:, 2]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        first, mid = np.minimum(lo, c), np.maximum(lo, c)
+        return np.stack([first, np.minimum(mid, hi), np.maximum(mid, hi)], axis=1)
+    return np.sort(rows, axis=1)
+
+
 def canonical_rows(rows: np.ndarray, width: int) -> np.ndarray:
     """Sort each row, drop rows with a repeated vertex, and unique the rest."""
     rows = np.asarray(rows, dtype=np.int64).reshape(-1, width)
     if len(rows) == 0:
         return np.zeros((0, width), dtype=np.int64)
-    rows = np.sort(rows, axis=1)
+    rows = _sort_within(rows)
     distinct = np.all(rows[:, 1:] != rows[:, :-1], axis=1)
-    return np.unique(rows[distinct], axis=0)
+    rows = rows[distinct]
+    if len(rows) == 0:
+        return np.zeros((0, width), dtype=np.int64)
+    # one int64 key per row, ordered as the rows are lexicographically: sorting a column
+    # is many times faster than np.unique(axis=0) (a sort of structured rows)
+    lo, span = int(rows.min()), int(rows.max()) - int(rows.min()) + 1
+    if span ** width >= 2 ** 62:
+        return np.unique(rows, axis=0)
+    key = np.zeros(len(rows), dtype=np.int64)
+    for k in range(width):
+        key = key * span + (rows[:, k] - lo)
+    key.sort()  # and drop repeats (np.unique here is a hash table, slower than a sort)
+    key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+    out = np.empty((len(key), width), dtype=np.int64)
+    for k in reversed(range(width)):
+        key, digit = np.divmod(key, span)
+        out[:, k] = digit + lo
+    return out
 
 
 def triangle_edges(triangles: np.ndarray) -> np.ndarray:
