@@ -11,14 +11,26 @@ namespace {
 
 constexpr double INF = std::numeric_limits<double>::infinity();
 
+// Equality of ids and of triangles written out: std::array's operator== is a memcmp
+// call per comparison here, and these scans run several times per collapse.
+inline bool same(int32_t x, int32_t y) { return x == y; }
+inline bool same(const Tri& x, const Tri& y) { return x[0] == y[0] && x[1] == y[1] && x[2] == y[2]; }
+
+template <class T>
+typename std::vector<T>::const_iterator find_in(const std::vector<T>& items, const T& x) {
+    auto it = items.begin();
+    while (it != items.end() && !same(*it, x)) ++it;
+    return it;
+}
+
 template <class T>
 bool contains(const std::vector<T>& items, const T& x) {
-    return std::find(items.begin(), items.end(), x) != items.end();
+    return find_in(items, x) != items.end();
 }
 
 template <class T>
 void discard(std::vector<T>& items, const T& x) {  // set semantics: order is free
-    auto it = std::find(items.begin(), items.end(), x);
+    auto it = items.begin() + (find_in(items, x) - items.begin());
     if (it != items.end()) {
         *it = items.back();
         items.pop_back();
@@ -63,11 +75,12 @@ GSlimRun::GSlimRun(const ComplexView& sc, const GSlimOptions& options) : options
     check_canonical_rows(sc.triangles, sc.n_triangles, 3, sc.n, "triangle");
     const EdgeIndex index(sc);
     const EdgeTriangles et = edge_triangles(sc, index);  // also checks the closure
-    quad_ = vertex_quadrics(sc, edge_penalty_weights(sc, et, options.sharp_cos), options.penalties);
+    const std::vector<Quadric> quadrics =
+        vertex_quadrics(sc, edge_penalty_weights(sc, et, options.sharp_cos), options.penalties);
 
     const int32_t n = static_cast<int32_t>(sc.n);
-    pos_.resize(n);
-    for (int32_t v = 0; v < n; ++v) pos_[v] = sc.point(v);
+    geo_.resize(n);
+    for (int32_t v = 0; v < n; ++v) geo_[v] = {sc.point(v), quadrics[v]};
     nbr_.resize(n);
     tris_.resize(n);
     cand_.resize(n);
@@ -148,9 +161,9 @@ void GSlimRun::update(int32_t id, bool infinite_cost) {
     Pair& pair = pairs_[id];
     const int32_t a = pair.first, b = pair.second;
     Quadric q;
-    for (int i = 0; i < 10; ++i) q[i] = quad_[a][i] + quad_[b][i];
-    const Vec3& pa = pos_[a];
-    const Vec3& pb = pos_[b];
+    for (int i = 0; i < 10; ++i) q[i] = geo_[a].quad[i] + geo_[b].quad[i];
+    const Vec3& pa = geo_[a].pos;
+    const Vec3& pb = geo_[b].pos;
     const Vec3 mid = midpoint(pa, pb);
     double best = quadric_value(q, mid[0], mid[1], mid[2]);
     int32_t where = 2;
@@ -183,9 +196,9 @@ bool GSlimRun::flips(int32_t s, int32_t t, const Vec3& p) const {
     for (const auto& [v, other] : ends) {
         for (const Tri& tri : tris_[v]) {
             if (has_vertex(tri, other)) continue;
-            const Vec3& a = pos_[tri[0]];
-            const Vec3& b = pos_[tri[1]];
-            const Vec3& c = pos_[tri[2]];
+            const Vec3& a = geo_[tri[0]].pos;
+            const Vec3& b = geo_[tri[1]].pos;
+            const Vec3& c = geo_[tri[2]].pos;
             const Vec3 n0 = normal(a, b, c);
             const Vec3 n1 = normal(tri[0] == v ? p : a, tri[1] == v ? p : b, tri[2] == v ? p : c);
             const double d = n0[0] * n1[0] + n0[1] * n1[1] + n0[2] * n1[2];
@@ -207,7 +220,8 @@ bool GSlimRun::run(int64_t stop_at, int64_t max_collapses) {
         const Pair pair = pairs_[id];
         const int32_t s = pair.where == 1 ? pair.second : pair.first;
         const int32_t t = pair.where == 1 ? pair.first : pair.second;
-        const Vec3 p = pair.where == 2 ? midpoint(pos_[pair.first], pos_[pair.second]) : pos_[s];
+        const Vec3 p =
+            pair.where == 2 ? midpoint(geo_[pair.first].pos, geo_[pair.second].pos) : geo_[s].pos;
         if (pair.cost != INF && flips(s, t, p)) {
             update(id, true);  // postponed until one of its vertices changes
             continue;
@@ -219,15 +233,15 @@ bool GSlimRun::run(int64_t stop_at, int64_t max_collapses) {
 }
 
 void GSlimRun::collapse(int32_t s, int32_t t, bool midpoint, const Vec3& p, double cost) {
-    const Vec3& pt = pos_[t];
+    const Vec3& pt = geo_[t].pos;
     collapses_.push_back({s, t, midpoint, static_cast<uint8_t>(contains(nbr_[s], t) ? V1 : V0), p,
                           {pt[0] - p[0], pt[1] - p[1], pt[2] - p[2]}, cost,
                           static_cast<int64_t>(edge_far_.size()),
                           static_cast<int64_t>(tri_far_.size())});
     record_labels(s, t);
     move_topology(s, t);
-    pos_[s] = p;
-    for (int i = 0; i < 10; ++i) quad_[s][i] = quad_[s][i] + quad_[t][i];
+    geo_[s].pos = p;
+    for (int i = 0; i < 10; ++i) geo_[s].quad[i] = geo_[s].quad[i] + geo_[t].quad[i];
     alive_[t] = 0;
     --n_alive_;
     ++version_[s];
@@ -335,7 +349,7 @@ void GSlimRun::current_simplices(std::vector<std::array<int64_t, 2>>& edges,
                                  std::vector<std::array<int64_t, 3>>& triangles) const {
     edges.clear();
     triangles.clear();
-    for (int32_t a = 0; a < static_cast<int32_t>(pos_.size()); ++a) {
+    for (int32_t a = 0; a < static_cast<int32_t>(geo_.size()); ++a) {
         if (!alive_[a]) continue;
         for (int32_t b : nbr_[a])
             if (a < b) edges.push_back({a, b});
@@ -360,7 +374,7 @@ SplitArrays GSlimRun::to_splits() const {
     std::vector<int64_t> input_id(n);
     for (int64_t v = 0; v < n; ++v) input_id[psc_id[v]] = v;
     SplitArrays out;
-    out.root = pos_[input_id[0]];
+    out.root = geo_[input_id[0]].pos;
     const size_t k_splits = collapses_.size();
     out.vsid.reserve(k_splits);
     out.midpoint.reserve(k_splits);

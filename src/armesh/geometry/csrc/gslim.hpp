@@ -66,7 +66,7 @@ public:
     // Make each (a, b) a candidate unless it already is one (rows are sorted first).
     void add_pairs(const int64_t* pairs, int64_t count);
 
-    int64_t n_input() const { return static_cast<int64_t>(pos_.size()); }
+    int64_t n_input() const { return static_cast<int64_t>(geo_.size()); }
     int64_t n_alive() const { return n_alive_; }
     bool heap_empty() const { return heap_.empty(); }
     int32_t root(int32_t v);
@@ -75,7 +75,7 @@ public:
     const std::vector<uint8_t>& edge_label_values() const { return edge_labels_; }
     const std::vector<std::array<int32_t, 2>>& triangle_label_far() const { return tri_far_; }
     const std::vector<uint8_t>& triangle_label_values() const { return tri_labels_; }
-    const Vec3& position(int32_t v) const { return pos_[v]; }
+    const Vec3& position(int32_t v) const { return geo_[v].pos; }
     bool alive(int32_t v) const { return alive_[v] != 0; }
 
     // The current complex in input ids: edges (a < b) and sorted triangles, unordered.
@@ -97,8 +97,13 @@ private:
     void add_candidate(int32_t a, int32_t b);
 
     GSlimOptions options_;
-    std::vector<Vec3> pos_;
-    std::vector<Quadric> quad_;
+    // a vertex's position and quadric side by side, two cache lines: costing a pair reads
+    // both of each end, and two separate arrays made that three or four misses per end
+    struct alignas(64) Geometry {
+        Vec3 pos;
+        Quadric quad;
+    };
+    std::vector<Geometry> geo_;
     std::vector<std::vector<int32_t>> nbr_;
     std::vector<std::vector<Tri>> tris_;
     std::vector<uint8_t> alive_;
