@@ -142,6 +142,25 @@ def test_jsonl_from_arrays_is_byte_identical(tmp_path):
     assert isinstance(back.splits, SplitList) and back.splits == psc.splits
 
 
+def test_jsonl_lines_from_the_core_write_floats_as_python_repr():
+    from armesh.geometry.psc import _jsonl_lines
+
+    rng = np.random.default_rng(3)
+    patterns = rng.integers(-2 ** 63, 2 ** 63 - 1, 30000, dtype=np.int64).view(np.float64)
+    x = np.concatenate([
+        [0.0, -0.0, 1.0, -2.5, 0.1, 1e-4, 1e-5, 9.999e-5, 1e15, 1e16, 123456789012345678.0,
+         5e-324, 1.7976931348623157e308, 2.2250738585072014e-308, 1e22, 1e23, 12345.678],
+        patterns[np.isfinite(patterns)], rng.normal(size=3000), rng.normal(size=3000) * 1e-6,
+        np.round(rng.normal(size=3000) * 1000)])
+    x = x[:len(x) // 3 * 3].reshape(-1, 3)
+    k = len(x)
+    lengths = rng.integers(1, 12, k)
+    offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    arrays = SplitArrays(rng.integers(0, 10 ** 6, k), rng.random(k) < 0.5, np.ascontiguousarray(x),
+                         rng.integers(0, 9, int(offsets[-1])).astype(np.uint8), offsets)
+    assert native.jsonl_lines(*arrays.native_args((0.0, 0.0, 0.0))) == "".join(_jsonl_lines(arrays))
+
+
 def test_labels_outside_a_byte_take_the_python_path():
     psc = PSC((0.0, 0.0, 0.0), [Split(0, False, (1.0, 0.0, 0.0), (300,))])
     with pytest.raises(PSCError, match="vertex label 300"):

@@ -407,7 +407,7 @@ class PSC:
                           "root": list(self.root), "n_splits": len(self.splits), **self.meta}
                 f.write(json.dumps(header) + "\n")
                 if isinstance(self.splits, SplitList):
-                    f.writelines(_jsonl_lines(self.splits.arrays))
+                    f.write(_jsonl_text(self.root, self.splits.arrays))
                 else:
                     for split in self.splits:
                         f.write(json.dumps(split.as_dict(), separators=(",", ":")) + "\n")
@@ -476,6 +476,18 @@ def _jsonl_lines(a: SplitArrays):
         labels = ",".join(map(str, topo[bounds[i]:bounds[i + 1]]))
         yield (f'{{"vsid":{vsid[i]},"midpoint":{"true" if midpoint[i] else "false"},'
                f'"offset":[{x!r},{y!r},{z!r}],"topo":[{labels}]}}\n')
+
+
+def _jsonl_text(root, a: SplitArrays) -> str:
+    """The split lines, joined: made by the core (the same bytes) where it is built and
+    takes the arrays, else by _jsonl_lines."""
+    native = core.native()
+    if native is not None:
+        try:
+            return native.jsonl_lines(*a.native_args(root))
+        except ValueError:  # arrays the core refuses (a non-finite offset): the lines below
+            pass
+    return "".join(_jsonl_lines(a))
 
 
 def _fits_arrays(record) -> bool:

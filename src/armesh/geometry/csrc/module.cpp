@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gslim.hpp"
+#include "jsonl.hpp"
 #include "obj_reader.hpp"
 #include "quadrics.hpp"
 #include "splits.hpp"
@@ -193,6 +194,14 @@ nb::tuple py_level_sizes(std::array<double, 3> root, const Column<int64_t>& vsid
     return nb::make_tuple(to_numpy(std::move(n_edges)), to_numpy(std::move(n_triangles)));
 }
 
+nb::str py_jsonl_lines(std::array<double, 3> root, const Column<int64_t>& vsid,
+                       const Column<uint8_t>& midpoint, const Offsets& offset,
+                       const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets) {
+    const std::string text =
+        jsonl_split_lines(split_view(root, vsid, midpoint, offset, topo, topo_offsets));
+    return nb::str(text.data(), text.size());
+}
+
 template <size_t W>
 void put_occurrences(nb::dict& out, const char* name, const char* prefix, Occurrences<W>&& occ,
                      int64_t n_levels) {
@@ -253,6 +262,10 @@ NB_MODULE(_gslim_core, m) {
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
           "(edge count, triangle count) at every level, the root first.");
+    m.def("jsonl_lines", &py_jsonl_lines, nb::arg("root"), nb::arg("vsid").noconvert(),
+          nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
+          nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
+          "The split lines of a .psc.jsonl file, as psc._jsonl_lines writes them, joined.");
     m.def("timeline", &py_timeline, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
