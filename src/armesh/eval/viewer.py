@@ -91,15 +91,18 @@ def _uncovered(keys, birth, death, cover_keys, cover_birth, cover_death):
     """Level ranges [b, d) during which item i (alive over [birth, death)) is in no
     alive cover; a cover with key k covers the item with key k and lies within its life.
 
-    One lexsorted sweep over per-level count changes, so O(events log events)."""
+    One sorted sweep over per-level count changes, so O(events log events)."""
     order = np.argsort(keys, kind="stable")
-    where = order[np.searchsorted(keys[order], cover_keys)]
+    # searched in sorted order (the same answers, far fewer cache misses)
+    by_value = np.argsort(cover_keys)
+    found = np.empty(len(cover_keys), dtype=np.int64)
+    found[by_value] = np.searchsorted(keys[order], cover_keys[by_value])
+    where = order[found]
     item = np.concatenate([np.arange(len(keys)), np.arange(len(keys)), where, where])
     level = np.concatenate([birth, death, cover_birth, cover_death])
     delta = np.concatenate([np.zeros(2 * len(keys), np.int64),
                             np.ones(len(where), np.int64), -np.ones(len(where), np.int64)])
-    sort = np.lexsort((level, item))
-    item, level, delta = item[sort], level[sort], delta[sort]
+    item, level, delta = _sorted_events(item, level, delta)
     first = np.ones(len(item), dtype=bool)  # first event of each (item, level) group
     first[1:] = (item[1:] != item[:-1]) | (level[1:] != level[:-1])
     starts = np.flatnonzero(first)
@@ -107,6 +110,21 @@ def _uncovered(keys, birth, death, cover_keys, cover_birth, cover_death):
     count = np.cumsum(np.add.reduceat(delta, starts)) if len(starts) else delta[:0]
     free = np.flatnonzero((count[:-1] == 0) & (item[:-1] == item[1:]))
     return item[free], level[free], level[free + 1]
+
+
+def _sorted_events(item, level, delta):
+    """The events ordered by (item, level). Within an (item, level) group only the sum
+    of the deltas counts, so one plain sort of a packed int64 (item, level, delta) does
+    it: several times faster than np.lexsort's two stable passes and gathers."""
+    n_levels = int(level.max()) + 1 if len(level) else 1
+    n_items = int(item.max()) + 1 if len(item) else 1
+    if not len(item) or 4 * n_items * n_levels >= 2 ** 62 or level.min() < 0:
+        sort = np.lexsort((level, item))
+        return item[sort], level[sort], delta[sort]
+    packed = np.sort((item * n_levels + level) * 4 + (delta + 1))
+    delta = packed % 4 - 1
+    item, level = np.divmod(packed // 4, n_levels)
+    return item, level, delta
 
 
 def _by_birth(*arrays):
