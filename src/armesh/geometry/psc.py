@@ -522,17 +522,23 @@ def _split_list(records) -> SplitList | None:
         offsets))
 
 
-def _read_jsonl(path) -> PSC:
-    with open(path, encoding="utf-8") as f:
-        lines = f.read().splitlines()
-    try:
-        header = json.loads(lines[0])
-    except json.JSONDecodeError:
-        raise PSCError(f"{path}:1: header is not JSON") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
-        raise PSCError(f"{path}:1: not an {FORMAT_NAME} file")
-    if header.get("version") != FORMAT_VERSION:
-        raise PSCError(f"{path}:1: unsupported format version {header.get('version')}")
+def _native_split_list(text: str, header: str) -> SplitList | None:
+    """The split lines read by the core (csrc/jsonl_reader.cpp) where they are all in the
+    form psc.save writes; None otherwise (the Python parse below reads them)."""
+    native = core.native()
+    newline = text.find("\n")
+    if native is None or newline < 0 or text[:newline] != header:
+        return None
+    columns = native.read_split_lines(text[newline + 1:].encode("utf-8"))
+    if columns is None:
+        return None
+    vsid, midpoint, offset, topo, topo_offsets = columns
+    return SplitList(SplitArrays(vsid, midpoint.astype(bool), offset, topo, topo_offsets))
+
+
+def _python_split_list(path, lines):
+    """The split records of lines[1:] (json.loads), as a SplitList where they fit the
+    arrays, else as Split records; PSCError naming the line of a bad one."""
     numbered = [(i, line) for i, line in enumerate(lines[1:], 2) if line.strip()]
     splits = None
     collecting = gc.isenabled()
@@ -552,6 +558,24 @@ def _read_jsonl(path) -> PSC:
             except json.JSONDecodeError:
                 raise PSCError(f"{path}:{i}: split record is not JSON (truncated file?)") from None
             splits.append(_parse_split(record, f"{path}:{i}"))
+    return splits
+
+
+def _read_jsonl(path) -> PSC:
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    lines = text.splitlines()
+    try:
+        header = json.loads(lines[0])
+    except json.JSONDecodeError:
+        raise PSCError(f"{path}:1: header is not JSON") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
+        raise PSCError(f"{path}:1: not an {FORMAT_NAME} file")
+    if header.get("version") != FORMAT_VERSION:
+        raise PSCError(f"{path}:1: unsupported format version {header.get('version')}")
+    splits = _native_split_list(text, lines[0])
+    if splits is None:
+        splits = _python_split_list(path, lines)
     expected = header.get("n_splits")
     if expected is not None and expected != len(splits):
         raise PSCError(f"{path}: header promises {expected} splits, file has {len(splits)} "

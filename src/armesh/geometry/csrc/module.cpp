@@ -12,6 +12,7 @@
 
 #include "gslim.hpp"
 #include "jsonl.hpp"
+#include "jsonl_reader.hpp"
 #include "obj_reader.hpp"
 #include "quadrics.hpp"
 #include "splits.hpp"
@@ -202,6 +203,17 @@ nb::str py_jsonl_lines(std::array<double, 3> root, const Column<int64_t>& vsid,
     return nb::str(text.data(), text.size());
 }
 
+// (vsid, midpoint, offset, topo, topo_offsets) of a .psc.jsonl file's split lines (the
+// text after its header), or None where the fast reader does not apply (psc._read_jsonl
+// then parses them in Python, which words any error).
+nb::object py_read_split_lines(const nb::bytes& data) {
+    SplitColumns c;
+    if (!read_split_lines_fast(std::string_view(data.c_str(), data.size()), c)) return nb::none();
+    return nb::make_tuple(to_numpy(std::move(c.vsid)), to_numpy(std::move(c.midpoint)),
+                          to_numpy(std::move(c.offset), 3), to_numpy(std::move(c.topo)),
+                          to_numpy(std::move(c.topo_offsets)));
+}
+
 template <size_t W>
 void put_occurrences(nb::dict& out, const char* name, const char* prefix, Occurrences<W>&& occ,
                      int64_t n_levels) {
@@ -266,6 +278,8 @@ NB_MODULE(_gslim_core, m) {
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
           "The split lines of a .psc.jsonl file, as psc._jsonl_lines writes them, joined.");
+    m.def("read_split_lines", &py_read_split_lines, nb::arg("data"),
+          "The split arrays of a .psc.jsonl file's lines after the header, or None.");
     m.def("timeline", &py_timeline, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
