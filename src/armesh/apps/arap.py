@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.linalg import splu
 
 from armesh.geometry.complex import SimplicialComplex
 
@@ -106,6 +105,8 @@ def _factorize(weights, lam):
     w = weights.tocsr()
     laplacian = sparse.diags(np.asarray(w.sum(axis=1)).ravel()) - w
     matrix = (2 * laplacian + sparse.diags(lam)).tocsc()
+    from scipy.sparse.linalg import splu  # here: `armesh` imports this module for every command
+
     # SPD: no pivoting needed, and pivoting would spoil the fill-reducing ordering
     return splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                 options={"SymmetricMode": True})

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import sparse
-from scipy.spatial import cKDTree
 
 from armesh.apps.arap import arap_displacements, kabsch
 from armesh.geometry.complex import SimplicialComplex
@@ -130,6 +129,8 @@ def _fill_ancestors(vertices, ancestor, rest) -> np.ndarray:
     ancestor = np.asarray(ancestor, dtype=np.int64).copy()
     missing = ancestor < 0
     if missing.any():
+        from scipy.spatial import cKDTree  # here: importing it costs every command
+
         ancestor[missing] = cKDTree(rest).query(vertices[missing])[1]
     return ancestor
 
@@ -236,6 +237,8 @@ def _blend_length(rest, skeleton_edges, vertices) -> float:
         e = skeleton_edges
         length = float(np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1).mean())
     elif len(rest) > 1:
+        from scipy.spatial import cKDTree
+
         length = float(cKDTree(rest).query(rest, k=2)[0][:, 1].mean())
     else:
         length = 0.0
