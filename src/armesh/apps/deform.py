@@ -46,13 +46,12 @@ import numpy as np
 from scipy import sparse
 
 from armesh.apps.arap import arap_displacements, kabsch
+from armesh.apps.deform_defaults import ITERATIONS, SMOOTHING
 from armesh.geometry.complex import SimplicialComplex
 
 __all__ = ["ITERATIONS", "SMOOTHING", "blended_rotations", "deform", "displacements",
            "skeleton_rotations", "skeleton_weights", "target_displacements"]
 
-SMOOTHING = 0.35  # blend length L in mean skeleton edge lengths
-ITERATIONS = 4  # local/global ARAP rounds after the first solve
 
 
 # ------------------------------------------------------------------ rotations

@@ -95,7 +95,7 @@ def add_parsers(sub) -> None:
                          "included")
     p.set_defaults(func=cmd_refine)
 
-    from armesh.apps.deform import ITERATIONS, SMOOTHING
+    from armesh.apps.deform_defaults import ITERATIONS, SMOOTHING
 
     p = sub.add_parser("skeleton", help="a coarse handle mesh of a fine mesh (its PSC state "
                        "with K vertices) and every fine vertex's ancestor")

@@ -12,8 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 __all__ = ["SimplicialComplex", "canonical_rows", "triangle_edges"]
 
@@ -134,6 +132,9 @@ class SimplicialComplex:
         n = self.n_vertices
         if n == 0:
             return np.zeros(0, dtype=np.int64)
+        from scipy.sparse import coo_matrix  # here: most commands never need scipy
+        from scipy.sparse.csgraph import connected_components
+
         e = self.edges
         graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
         _, labels = connected_components(graph, directed=False)
