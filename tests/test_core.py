@@ -161,6 +161,35 @@ def test_jsonl_lines_from_the_core_write_floats_as_python_repr():
     assert native.jsonl_lines(*arrays.native_args((0.0, 0.0, 0.0))) == "".join(_jsonl_lines(arrays))
 
 
+def _scipy_labels(n, edges):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+@pytest.mark.parametrize("path", ALL_MESHES, ids=mesh_id)
+def test_component_labels_as_scipy_on_the_meshes(path):
+    sc = load(path)[0]
+    labels = native.component_labels(sc.n_vertices, sc.edges)
+    assert labels.dtype == np.int64
+    assert np.array_equal(labels, _scipy_labels(sc.n_vertices, sc.edges))
+    with core.use("python"):
+        assert np.array_equal(sc.component_labels(), labels)
+
+
+def test_component_labels_as_scipy_on_random_graphs():
+    rng = np.random.default_rng(5)
+    for n, m in [(1, 0), (5, 0), (10, 3), (50, 20), (200, 150), (1000, 900), (300, 2000)]:
+        edges = rng.integers(0, n, (m, 2)).astype(np.int64)
+        assert np.array_equal(native.component_labels(n, edges), _scipy_labels(n, edges))
+    with pytest.raises(ValueError, match="out of range"):
+        native.component_labels(3, np.array([[0, 3]], dtype=np.int64))
+    with pytest.raises(TypeError):
+        native.component_labels(3, np.array([[0, 1]], dtype=np.int32))
+
+
 def test_labels_outside_a_byte_take_the_python_path():
     psc = PSC((0.0, 0.0, 0.0), [Split(0, False, (1.0, 0.0, 0.0), (300,))])
     with pytest.raises(PSCError, match="vertex label 300"):

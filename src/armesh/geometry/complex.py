@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armesh.geometry import core
+
 __all__ = ["SimplicialComplex", "canonical_rows", "triangle_edges"]
 
 
@@ -132,7 +134,11 @@ class SimplicialComplex:
         n = self.n_vertices
         if n == 0:
             return np.zeros(0, dtype=np.int64)
-        from scipy.sparse import coo_matrix  # here: most commands never need scipy
+        native = core.native()
+        if native is not None:  # the same labels, without importing scipy (about 0.3 s)
+            return native.component_labels(
+                n, np.ascontiguousarray(self.edges, dtype=np.int64).reshape(-1, 2))
+        from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
         e = self.edges

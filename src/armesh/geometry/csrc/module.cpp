@@ -10,6 +10,7 @@
 #include <limits>
 #include <vector>
 
+#include "components.hpp"
 #include "gslim.hpp"
 #include "jsonl.hpp"
 #include "jsonl_reader.hpp"
@@ -264,6 +265,14 @@ NB_MODULE(_gslim_core, m) {
     m.def("read_obj", &py_read_obj, nb::arg("data"),
           "(vertices, edges, triangles) of an OBJ file's bytes as io._read_obj_reference "
           "reads them, or None (an error, or a form only the reference reads).");
+
+    m.def("component_labels",
+          [](int64_t n, const Edges& edges) {
+              require(n >= 0, "n must be >= 0");
+              return to_numpy(component_labels(n, edges.data(), static_cast<int64_t>(edges.shape(0))));
+          },
+          nb::arg("n"), nb::arg("edges").noconvert(),
+          "Component label per vertex, numbered as scipy's connected_components numbers them.");
 
     m.def("replay", &py_replay, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
