@@ -116,15 +116,17 @@ def _sorted_events(item, level, delta):
     """The events ordered by (item, level). Within an (item, level) group only the sum
     of the deltas counts, so one plain sort of a packed int64 (item, level, delta) does
     it: several times faster than np.lexsort's two stable passes and gathers."""
-    n_levels = int(level.max()) + 1 if len(level) else 1
-    n_items = int(item.max()) + 1 if len(item) else 1
-    if not len(item) or 4 * n_items * n_levels >= 2 ** 62 or level.min() < 0:
+    if not len(item) or level.min() < 0 or item.min() < 0:
         sort = np.lexsort((level, item))
         return item[sort], level[sort], delta[sort]
-    packed = np.sort((item * n_levels + level) * 4 + (delta + 1))
-    delta = packed % 4 - 1
-    item, level = np.divmod(packed // 4, n_levels)
-    return item, level, delta
+    level_bits = int(level.max()).bit_length()
+    if 2 + level_bits + int(item.max()).bit_length() > 62:
+        sort = np.lexsort((level, item))
+        return item[sort], level[sort], delta[sort]
+    # bit fields (shifts and masks unpack them faster than divisions): item, level, delta
+    packed = np.sort((item << (level_bits + 2)) | (level << 2) | (delta + 1))
+    return (packed >> (level_bits + 2), (packed >> 2) & ((1 << level_bits) - 1),
+            (packed & 3) - 1)
 
 
 def _by_birth(*arrays):
