@@ -477,3 +477,19 @@ def test_canvas_2d_fallback(browser_2d, pages, open_viewer):
     w = open_viewer(browser_2d, pages["wires"])
     img = w.pixels()
     assert near(img, EDGE_RGB).sum() > 500 and near(img, POINT_RGB, 60).sum() > 90
+
+
+def test_sorted_events_group_as_lexsort():
+    """The packed sort orders events by (item, level) as np.lexsort does; within a group
+    only the multiset of deltas counts (the sweep sums them)."""
+    from armesh.eval.viewer import _sorted_events
+
+    rng = np.random.default_rng(0)
+    for size, items, levels in [(0, 1, 1), (1, 1, 1), (40, 5, 3), (500, 60, 90), (300, 2, 2 ** 20)]:
+        item, level = rng.integers(0, items, size), rng.integers(0, levels, size)
+        delta = rng.integers(-1, 2, size)
+        got = _sorted_events(item, level, delta)
+        order = np.lexsort((level, item))
+        assert np.array_equal(got[0], item[order]) and np.array_equal(got[1], level[order])
+        assert sorted(zip(*(a.tolist() for a in got))) == sorted(
+            zip(item.tolist(), level.tolist(), delta.tolist()))
