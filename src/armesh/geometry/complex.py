@@ -165,13 +165,14 @@ class SimplicialComplex:
         )
 
     def summary(self) -> dict:
+        counts = self.edge_triangle_counts()  # once, not once per kind of edge
         return {
             "vertices": self.n_vertices,
             "edges": self.n_edges,
             "triangles": self.n_triangles,
             "components": self.n_components(),
-            "boundary_edges": len(self.boundary_edges()),
-            "nonmanifold_edges": len(self.nonmanifold_edges()),
+            "boundary_edges": int((counts == 1).sum()),
+            "nonmanifold_edges": int((counts > 2).sum()),
             "isolated_points": len(self.isolated_points()),
-            "isolated_edges": len(self.isolated_edges()),
+            "isolated_edges": int((counts == 0).sum()),
         }
