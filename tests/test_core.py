@@ -199,6 +199,8 @@ def test_labels_outside_a_byte_take_the_python_path():
 @pytest.mark.parametrize("splits,needle", [
     ([Split(0, False, (1.0, 0, 0), (V1,)), Split(2, False, (1.0, 0, 0), (V1,))], "vsid 2 out"),
     ([Split(0, False, (1.0, 0, 0), (V0, 2))], "topo has 2 labels but the star"),
+    ([Split(0, False, (1.0, 0, 0), (V1,)), Split(1, False, (1.0, 0, 0), ())],
+     "split 1: split of vertex 1: topo has 0 labels but the star"),
     ([Split(0, False, (1.0, 0, 0), (V1,)), Split(0, False, (0, 1.0, 0), (V0, E3))],
      "rule 1: star edge 0 is E3 but the vertex is V0"),
     ([Split(0, False, (1.0, 0, 0), (V1,)), Split(0, False, (0, 1.0, 0), (V1, E3)),

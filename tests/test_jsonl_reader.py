@@ -128,3 +128,27 @@ def test_loaded_arrays_replay_the_same(saved):
         a, b = psc.lod(n_vertices=n), reference.lod(n_vertices=n)
         assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.edges, b.edges)
         assert np.array_equal(a.triangles, b.triangles)
+
+
+def test_mutated_files_load_or_fail_the_same(tmp_path, saved):
+    import random
+
+    from test_obj_reader import _mutated
+
+    def outcome(path, implementation):
+        with core.use(implementation):
+            try:
+                psc = PSC.load(path)
+            except PSCError as exc:
+                return str(exc)
+            return psc.root, psc.meta, [(s.vsid, s.midpoint, tuple(x.hex() for x in s.offset),
+                                         s.topo) for s in psc.splits]
+
+    rng = random.Random(0)
+    head, body = saved.read_text().split("\n", 1)
+    body = "\n".join(body.splitlines()[:6]) + "\n"  # a short PSC: the first splits
+    head = json.dumps({**json.loads(head), "n_splits": 6})
+    path = tmp_path / "m.psc.jsonl"
+    for _ in range(300):
+        path.write_text(head + "\n" + _mutated(body, rng, '0123456789,:[]{}"-.eE \ntruefalsvidmpo'))
+        assert outcome(path, "native") == outcome(path, "python")

@@ -110,3 +110,38 @@ def test_malformed_files_fail_with_the_same_error(tmp_path, name):
         errors.append(str(info.value))
     assert errors[0] == errors[1]
     assert str(path) in errors[0]
+
+
+def _mutated(text, rng, alphabet):
+    chars = list(text)
+    for _ in range(rng.randint(1, 4)):
+        i = rng.randrange(len(chars) + 1)
+        op = rng.random()
+        if op < 0.4 and chars:
+            chars[min(i, len(chars) - 1)] = rng.choice(alphabet)
+        elif op < 0.7:
+            chars.insert(i, rng.choice(alphabet))
+        elif chars:
+            del chars[min(i, len(chars) - 1)]
+    return "".join(chars)
+
+
+def _outcome(path, implementation):
+    with core.use(implementation):
+        try:
+            return tuple((a.dtype.str, a.shape, a.tobytes()) for a in io.read_arrays(path))
+        except io.MeshError as exc:
+            return str(exc)
+
+
+def test_mutated_files_read_or_fail_the_same(tmp_path):
+    import random
+
+    rng = random.Random(0)
+    base = ("v 0 0 0\nv 1 0 0\nv 0 1.5 0\nv 1e-3 -2 3\nf 1 2 3\nf 1/1 3/2 4//3\nl 1 2 4\n"
+            "p 3\nvn 0 0 1\n# c\n")
+    path = tmp_path / "m.obj"
+    for _ in range(300):
+        path.write_bytes(_mutated(base, rng, "0123456789 \t\n\r/-+.eEfvlpn#x_\x0b\x0c\xe9")
+                         .encode("utf-8"))
+        assert _outcome(path, "native") == _outcome(path, "python")

@@ -10,8 +10,10 @@ void check_split_view(const SplitView& sp) {
     for (double x : sp.root) require(std::isfinite(x), "root must be 3 finite numbers");
     if (sp.topo_offsets[0] != 0) fail("topo_offsets must start at 0");
     for (int64_t i = 0; i < sp.n_splits; ++i) {
-        if (sp.topo_offsets[i + 1] <= sp.topo_offsets[i])
-            fail("split " + std::to_string(i) + ": no labels (topo_offsets must increase)");
+        // a split with no labels is let through: the replay words it as psc.Replay does
+        // ("topo has 0 labels but the star has ...")
+        if (sp.topo_offsets[i + 1] < sp.topo_offsets[i])
+            fail("split " + std::to_string(i) + ": topo_offsets decrease");
         for (int k = 0; k < 3; ++k)
             if (!std::isfinite(sp.offset[3 * i + k]))
                 fail("split " + std::to_string(i) + ": offset is not finite");
@@ -26,6 +28,7 @@ void replay_splits(const SplitView& sp, int64_t n, Replay& state, bool check,
     int64_t n_triangles = static_cast<int64_t>(state.triangles().size());
     for (int64_t i = 0; i < n; ++i) {
         const int64_t end = sp.topo_offsets[i + 1];
+        if (end == sp.topo_offsets[i]) continue;  // no labels: the replay stops there
         n_edges += sp.topo[sp.topo_offsets[i]] == V1;
         for (int64_t j = sp.topo_offsets[i] + 1; j < end; ++j) {
             const uint8_t lab = sp.topo[j];
