@@ -142,6 +142,54 @@ def test_jsonl_from_arrays_is_byte_identical(tmp_path):
     assert isinstance(back.splits, SplitList) and back.splits == psc.splits
 
 
+def test_jsonl_lines_from_the_core_write_floats_as_python_repr():
+    from armesh.geometry.psc import _jsonl_lines
+
+    rng = np.random.default_rng(3)
+    patterns = rng.integers(-2 ** 63, 2 ** 63 - 1, 30000, dtype=np.int64).view(np.float64)
+    x = np.concatenate([
+        [0.0, -0.0, 1.0, -2.5, 0.1, 1e-4, 1e-5, 9.999e-5, 1e15, 1e16, 123456789012345678.0,
+         5e-324, 1.7976931348623157e308, 2.2250738585072014e-308, 1e22, 1e23, 12345.678],
+        patterns[np.isfinite(patterns)], rng.normal(size=3000), rng.normal(size=3000) * 1e-6,
+        np.round(rng.normal(size=3000) * 1000)])
+    x = x[:len(x) // 3 * 3].reshape(-1, 3)
+    k = len(x)
+    lengths = rng.integers(1, 12, k)
+    offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    arrays = SplitArrays(rng.integers(0, 10 ** 6, k), rng.random(k) < 0.5, np.ascontiguousarray(x),
+                         rng.integers(0, 9, int(offsets[-1])).astype(np.uint8), offsets)
+    assert native.jsonl_lines(*arrays.native_args((0.0, 0.0, 0.0))) == "".join(_jsonl_lines(arrays))
+
+
+def _scipy_labels(n, edges):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+@pytest.mark.parametrize("path", ALL_MESHES, ids=mesh_id)
+def test_component_labels_as_scipy_on_the_meshes(path):
+    sc = load(path)[0]
+    labels = native.component_labels(sc.n_vertices, sc.edges)
+    assert labels.dtype == np.int64
+    assert np.array_equal(labels, _scipy_labels(sc.n_vertices, sc.edges))
+    with core.use("python"):
+        assert np.array_equal(sc.component_labels(), labels)
+
+
+def test_component_labels_as_scipy_on_random_graphs():
+    rng = np.random.default_rng(5)
+    for n, m in [(1, 0), (5, 0), (10, 3), (50, 20), (200, 150), (1000, 900), (300, 2000)]:
+        edges = rng.integers(0, n, (m, 2)).astype(np.int64)
+        assert np.array_equal(native.component_labels(n, edges), _scipy_labels(n, edges))
+    with pytest.raises(ValueError, match="out of range"):
+        native.component_labels(3, np.array([[0, 3]], dtype=np.int64))
+    with pytest.raises(TypeError):
+        native.component_labels(3, np.array([[0, 1]], dtype=np.int32))
+
+
 def test_labels_outside_a_byte_take_the_python_path():
     psc = PSC((0.0, 0.0, 0.0), [Split(0, False, (1.0, 0.0, 0.0), (300,))])
     with pytest.raises(PSCError, match="vertex label 300"):
@@ -151,6 +199,8 @@ def test_labels_outside_a_byte_take_the_python_path():
 @pytest.mark.parametrize("splits,needle", [
     ([Split(0, False, (1.0, 0, 0), (V1,)), Split(2, False, (1.0, 0, 0), (V1,))], "vsid 2 out"),
     ([Split(0, False, (1.0, 0, 0), (V0, 2))], "topo has 2 labels but the star"),
+    ([Split(0, False, (1.0, 0, 0), (V1,)), Split(1, False, (1.0, 0, 0), ())],
+     "split 1: split of vertex 1: topo has 0 labels but the star"),
     ([Split(0, False, (1.0, 0, 0), (V1,)), Split(0, False, (0, 1.0, 0), (V0, E3))],
      "rule 1: star edge 0 is E3 but the vertex is V0"),
     ([Split(0, False, (1.0, 0, 0), (V1,)), Split(0, False, (0, 1.0, 0), (V1, E3)),

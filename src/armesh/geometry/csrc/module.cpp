@@ -10,7 +10,11 @@
 #include <limits>
 #include <vector>
 
+#include "components.hpp"
 #include "gslim.hpp"
+#include "jsonl.hpp"
+#include "jsonl_reader.hpp"
+#include "obj_reader.hpp"
 #include "quadrics.hpp"
 #include "splits.hpp"
 #include "timeline.hpp"
@@ -175,8 +179,8 @@ nb::tuple py_replay(std::array<double, 3> root, const Column<int64_t>& vsid,
     std::vector<double> vertices;
     vertices.reserve(3 * state.positions().size());
     for (const Vec3& p : state.positions()) vertices.insert(vertices.end(), p.begin(), p.end());
-    return nb::make_tuple(to_numpy(std::move(vertices), 3), rows_to_numpy(state.canonical_edges()),
-                          rows_to_numpy(state.canonical_triangles()));
+    return nb::make_tuple(to_numpy(std::move(vertices), 3), to_numpy(state.canonical_edges(), 2),
+                          to_numpy(state.canonical_triangles(), 3));
 }
 
 nb::tuple py_level_sizes(std::array<double, 3> root, const Column<int64_t>& vsid,
@@ -190,6 +194,25 @@ nb::tuple py_level_sizes(std::array<double, 3> root, const Column<int64_t>& vsid
         n_triangles.push_back(static_cast<int64_t>(state.triangles().size()));
     });
     return nb::make_tuple(to_numpy(std::move(n_edges)), to_numpy(std::move(n_triangles)));
+}
+
+nb::str py_jsonl_lines(std::array<double, 3> root, const Column<int64_t>& vsid,
+                       const Column<uint8_t>& midpoint, const Offsets& offset,
+                       const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets) {
+    const std::string text =
+        jsonl_split_lines(split_view(root, vsid, midpoint, offset, topo, topo_offsets));
+    return nb::str(text.data(), text.size());
+}
+
+// (vsid, midpoint, offset, topo, topo_offsets) of a .psc.jsonl file's split lines (the
+// text after its header), or None where the fast reader does not apply (psc._read_jsonl
+// then parses them in Python, which words any error).
+nb::object py_read_split_lines(const nb::bytes& data) {
+    SplitColumns c;
+    if (!read_split_lines_fast(std::string_view(data.c_str(), data.size()), c)) return nb::none();
+    return nb::make_tuple(to_numpy(std::move(c.vsid)), to_numpy(std::move(c.midpoint)),
+                          to_numpy(std::move(c.offset), 3), to_numpy(std::move(c.topo)),
+                          to_numpy(std::move(c.topo_offsets)));
 }
 
 template <size_t W>
@@ -219,6 +242,16 @@ nb::dict py_timeline(std::array<double, 3> root, const Column<int64_t>& vsid,
     return out;
 }
 
+// (vertices, edges, triangles) of an OBJ file's bytes, or None where the fast reader
+// does not apply (geometry/io.py then runs the reference reader, which words any error).
+nb::object py_read_obj(const nb::bytes& data) {
+    ObjArrays arrays;
+    if (!read_obj_fast(std::string_view(data.c_str(), data.size()), arrays)) return nb::none();
+    return nb::make_tuple(to_numpy(std::move(arrays.vertices), 3),
+                          to_numpy(std::move(arrays.edges), 2),
+                          to_numpy(std::move(arrays.triangles), 3));
+}
+
 }  // namespace
 
 NB_MODULE(_gslim_core, m) {
@@ -229,6 +262,18 @@ NB_MODULE(_gslim_core, m) {
           nb::arg("edges").noconvert(), nb::arg("triangles").noconvert(), nb::arg("penalties"),
           nb::arg("sharp_cos"));
 
+    m.def("read_obj", &py_read_obj, nb::arg("data"),
+          "(vertices, edges, triangles) of an OBJ file's bytes as io._read_obj_reference "
+          "reads them, or None (an error, or a form only the reference reads).");
+
+    m.def("component_labels",
+          [](int64_t n, const Edges& edges) {
+              require(n >= 0, "n must be >= 0");
+              return to_numpy(component_labels(n, edges.data(), static_cast<int64_t>(edges.shape(0))));
+          },
+          nb::arg("n"), nb::arg("edges").noconvert(),
+          "Component label per vertex, numbered as scipy's connected_components numbers them.");
+
     m.def("replay", &py_replay, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(), nb::arg("n_splits"),
@@ -238,6 +283,12 @@ NB_MODULE(_gslim_core, m) {
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
           "(edge count, triangle count) at every level, the root first.");
+    m.def("jsonl_lines", &py_jsonl_lines, nb::arg("root"), nb::arg("vsid").noconvert(),
+          nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
+          nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
+          "The split lines of a .psc.jsonl file, as psc._jsonl_lines writes them, joined.");
+    m.def("read_split_lines", &py_read_split_lines, nb::arg("data"),
+          "The split arrays of a .psc.jsonl file's lines after the header, or None.");
     m.def("timeline", &py_timeline, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),
