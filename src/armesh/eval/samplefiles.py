@@ -6,10 +6,10 @@ of a face sequence's tokens) and `tokens_at(sample, r)`."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 from armesh.geometry.psc import PSC, psc_stem
+from armesh.tokens.faces import prefix_count
 from armesh.tokens.tokenizers import face_tokenizer_from_json
 
 __all__ = ["FaceSample", "sample_paths", "load_sample", "tokens_at", "sample_stem"]
@@ -25,13 +25,13 @@ class FaceSample:
 
     def n_tokens(self, ratio: float) -> int:
         """Ids in the first `ratio` of the sequence, cut back to the last complete face."""
-        n = min(len(self.ids), math.ceil(ratio * len(self.ids) - 1e-9))
-        return self.tokenizer.prefix_length(self.ids, n)
+        return self.tokenizer.prefix_length(self.ids, prefix_count(len(self.ids), ratio))
 
     def lod(self, n_vertices=None, ratio: float = 1.0):
         if n_vertices is not None:
             raise ValueError("a face-order sample has no vertex levels; give a ratio")
-        return self.tokenizer.decode(self.ids[:self.n_tokens(ratio)], complete=False).complex
+        n = prefix_count(len(self.ids), ratio)  # decode cuts back to the last face itself
+        return self.tokenizer.decode(self.ids[:n], complete=False).complex
 
 
 def sample_stem(path) -> str:

@@ -64,13 +64,12 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, timing):
     while True:
         masks = np.stack([tokenizer.allowed_mask(row.grammar) if row.stop is None
                           else np.ones(tokenizer.vocab_size, dtype=bool) for row in rows])
-        scores = filtered_scores(logits.float().masked_fill(
-            ~torch.from_numpy(masks).to(device), float("-inf")), settings)
+        allowed = logits.float().masked_fill(~torch.from_numpy(masks).to(device), float("-inf"))
+        scores = filtered_scores(allowed, settings)
         # top-k / top-p may drop every allowed id: fall back to the allowed ones
         empty = ~torch.isfinite(scores).any(dim=-1)
         if empty.any():
-            scores[empty] = logits.float()[empty].masked_fill(
-                ~torch.from_numpy(masks).to(device)[empty], float("-inf"))
+            scores[empty] = allowed[empty]
         draws = torch.multinomial(torch.softmax(scores, dim=-1), 1,
                                   generator=generator)[:, 0].cpu().tolist()
         step = []

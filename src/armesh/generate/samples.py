@@ -11,7 +11,6 @@ sample's model tokens (BOS to EOS, rounded up), cut back to the last complete sp
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,8 +18,9 @@ import torch
 
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.psc import PSC
+from armesh.tokens.faces import prefix_count
 
-__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores", "prefix_tokens"]
+__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores"]
 
 
 @dataclass
@@ -70,11 +70,10 @@ class Sample:
 
     def token_prefix(self, fraction: float) -> SimplicialComplex:
         """The first `fraction` of the model tokens, cut back to a complete split/face."""
-        n_tokens = prefix_tokens(len(self.ids), fraction)
+        n_tokens = prefix_count(len(self.ids), fraction)
         if self.psc is not None:
             return self.psc.lod(n_vertices=1 + _complete_splits(self, n_tokens))
-        length = self.tokenizer.prefix_length(self.ids, n_tokens)
-        return self.tokenizer.decode(self.ids[:length], complete=False).complex
+        return self.tokenizer.decode(self.ids[:n_tokens], complete=False).complex
 
     @property
     def n_elements(self) -> int:
@@ -82,12 +81,6 @@ class Sample:
         if self.psc is not None:
             return self.psc.n_vertices
         return self.lod().n_triangles
-
-
-def prefix_tokens(n_ids: int, fraction: float) -> int:
-    if not 0 < fraction <= 1:
-        raise ValueError(f"prefix fraction {fraction} outside (0, 1]")
-    return min(n_ids, math.ceil(fraction * n_ids - 1e-9))
 
 
 def _split_base_lengths(psc: PSC) -> np.ndarray:

@@ -154,8 +154,20 @@ class _Grammar(FaceGrammar):
             mask[SPECIAL0:] = self.patch_size >= 3
         return mask
 
+    def accepts(self, token: int) -> bool:
+        """allowed_body()[token], without building the mask (push runs per sampled id)."""
+        if not 0 <= token < N_BPT_SYMBOLS:
+            return False
+        if self.state in ("start", "block"):
+            return token < N_BLOCKS
+        if self.state == "offset":
+            return OFFSET0 <= token < SPECIAL0
+        if token >= SPECIAL0:
+            return self.patch_size >= 3
+        return token != self.block
+
     def push(self, token: int) -> bool:
-        if not 0 <= token < N_BPT_SYMBOLS or not self.allowed_body()[token]:
+        if not self.accepts(token):
             return False
         self.at_face = False
         if token >= SPECIAL0:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,11 +27,19 @@ import numpy as np
 from armesh.geometry.complex import SimplicialComplex
 from armesh.tokens.layout import TokenError
 
-__all__ = ["LEVELS", "quantize", "dequantize", "QuantizedMesh", "quantized_mesh",
+__all__ = ["prefix_count", "LEVELS", "quantize", "dequantize", "QuantizedMesh", "quantized_mesh",
            "sort_faces", "DecodedFaces", "faces_from_coordinates", "FaceTokenizer",
            "FaceGrammar"]
 
 LEVELS = 128  # 7 bits per coordinate, BPT's released default
+
+
+def prefix_count(n_ids: int, fraction: float) -> int:
+    """Ids in the first `fraction` of a sequence of `n_ids` (rounded up), the table's
+    prefix rule for every tokenizer."""
+    if not 0 < fraction <= 1:
+        raise ValueError(f"prefix fraction {fraction} outside (0, 1]")
+    return min(n_ids, math.ceil(fraction * n_ids - 1e-9))
 
 
 def quantize(vertices, levels: int = LEVELS) -> np.ndarray:
