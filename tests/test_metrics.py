@@ -87,8 +87,9 @@ def test_sample_points_points_only_and_wires_ignored_with_triangles():
     sc2 = SimplicialComplex.from_simplices(v2, edges=[[3, 4]], triangles=[[0, 1, 2]])
     p2 = sample_points(sc2, n=500, seed=0, normalize=False)
     assert p2.max() <= 1 + 1e-6
-    with pytest.raises(ValueError):
-        sample_points(SimplicialComplex.from_simplices(np.zeros((0, 3))))
+    # an empty complex (a face-order prefix before its first face) is the origin, n times
+    empty = sample_points(SimplicialComplex.from_simplices(np.zeros((0, 3))), n=7)
+    assert empty.shape == (7, 3) and not empty.any()
 
 
 def test_sample_points_are_the_surface_samples_normalized():
