@@ -2,6 +2,8 @@
 SampleMetrics figures (COV / MMD / 1-NNA per ratio), as one PNG.
 
     python experiments/training_curves.py outputs/procedural_generalize/<date> -o curves.png
+
+A run resumed into a new folder (`ckpt_path: last`) is drawn whole by naming every folder.
 """
 
 from __future__ import annotations
@@ -12,10 +14,10 @@ import math
 from pathlib import Path
 
 
-def read_metrics(run: Path) -> dict[str, list[tuple[int, float]]]:
-    """{metric: [(step, value), ...]} from every metrics.csv below the run folder."""
+def read_metrics(*runs: Path) -> dict[str, list[tuple[int, float]]]:
+    """{metric: [(step, value), ...]} from every metrics.csv below the run folders."""
     series: dict[str, list] = {}
-    for path in sorted(run.rglob("metrics.csv")):
+    for path in sorted(p for run in runs for p in run.rglob("metrics.csv")):
         with open(path) as f:
             for row in csv.DictReader(f):
                 step = int(float(row["step"]))
@@ -57,12 +59,13 @@ def plot(series: dict, out: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path, help="a run folder (outputs/<task>/<date>)")
+    parser.add_argument("runs", type=Path, nargs="+",
+                        help="run folders (outputs/<task>/<date>), several for a resumed run")
     parser.add_argument("-o", "--output", type=Path, default=Path("curves.png"))
     args = parser.parse_args()
-    series = read_metrics(args.run)
+    series = read_metrics(*args.runs)
     if not series:
-        raise SystemExit(f"{args.run}: no metrics.csv below it")
+        raise SystemExit(f"{' '.join(map(str, args.runs))}: no metrics.csv below them")
     plot(series, args.output)
     print(f"{len(series)} series -> {args.output}")
 
