@@ -87,34 +87,34 @@ void Replay::star(int64_t v, Star& out) const {
     out.edge_others.clear();
     out.triangle_others.clear();
     out.triangle_edges.clear();
-    for (int64_t e : out.edge_ids) {
-        const auto& [a, b] = edges_[e];
-        const int64_t other = a == v ? b : a;
+    for (int32_t e : out.edge_ids) {
+        const auto [a, b] = edges_[e];
+        const int32_t other = a == v ? b : a;
         // the first edge to a vertex counts (two edges to one vertex: a corrupt complex)
         if (star_slot_[other] < 0) star_slot_[other] = static_cast<int32_t>(out.edge_others.size());
         out.edge_others.push_back(other);
     }
-    for (int64_t f : out.triangle_ids) {
-        const auto& [a, b, c] = triangles_[f];
-        const std::array<int64_t, 2> others = a == v ? std::array<int64_t, 2>{b, c}
-                                              : b == v ? std::array<int64_t, 2>{a, c}
-                                                       : std::array<int64_t, 2>{a, b};
+    for (int32_t f : out.triangle_ids) {
+        const auto [a, b, c] = triangles_[f];
+        const std::array<int32_t, 2> others = a == v ? std::array<int32_t, 2>{b, c}
+                                              : b == v ? std::array<int32_t, 2>{a, c}
+                                                       : std::array<int32_t, 2>{a, b};
         out.triangle_others.push_back(others);
         out.triangle_edges.push_back({star_slot_[others[0]], star_slot_[others[1]]});
     }
-    for (int64_t other : out.edge_others) star_slot_[other] = -1;
+    for (int32_t other : out.edge_others) star_slot_[other] = -1;
 }
 
-void Replay::add_edge(int64_t u, int64_t v) {
+void Replay::add_edge(int32_t u, int32_t v) {
     const int64_t id = static_cast<int64_t>(edges_.size());
     edges_of_.push_back(u, id);  // the largest id yet: appending keeps the lists ascending
     edges_of_.push_back(v, id);
     edges_.push_back({u, v});
 }
 
-void Replay::add_triangle(int64_t u, int64_t v, int64_t w) {
+void Replay::add_triangle(int32_t u, int32_t v, int32_t w) {
     const int64_t id = static_cast<int64_t>(triangles_.size());
-    for (int64_t x : {u, v, w}) triangles_of_.push_back(x, id);
+    for (int32_t x : {u, v, w}) triangles_of_.push_back(x, id);
     triangles_.push_back({u, v, w});
 }
 
@@ -125,7 +125,9 @@ void Replay::add_triangle(int64_t u, int64_t v, int64_t w) {
 // edge, then per star edge its new edge and E3 triangle, then the F2 triangles).
 void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
                    const Star& star) {
-    const int64_t t = n_vertices();
+    if (n_vertices() >= IdLists::max_id)
+        fail("the complex is too large for the core (over 2^31 vertices)");
+    const int32_t t = static_cast<int32_t>(n_vertices()), s32 = static_cast<int32_t>(s);
     const size_t n_e = star.edge_ids.size(), n_t = star.triangle_ids.size();
     const Vec3 ps = positions_[s];
     positions_.push_back({ps[0] + d[0], ps[1] + d[1], ps[2] + d[2]});
@@ -137,7 +139,7 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
     edges_of_.clear(s);
     triangles_of_.clear(s);
     for (size_t k = 0; k < n_e; ++k) {
-        const int64_t e = star.edge_ids[k];
+        const int32_t e = star.edge_ids[k];
         if (topo[1 + k] == E1) {
             edges_[e] = {t, star.edge_others[k]};
             edges_of_.push_back(t, e);
@@ -146,7 +148,7 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
         }
     }
     for (size_t k = 0; k < n_t; ++k) {
-        const int64_t f = star.triangle_ids[k];
+        const int32_t f = star.triangle_ids[k];
         if (topo[1 + n_e + k] == F1) {
             const auto [a, b] = star.triangle_others[k];
             triangles_[f] = {t, a, b};
@@ -155,12 +157,12 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
             triangles_of_.push_back(s, f);
         }
     }
-    if (topo[0] == V1) add_edge(s, t);
+    if (topo[0] == V1) add_edge(s32, t);
     for (size_t k = 0; k < n_e; ++k) {
         const uint8_t lab = topo[1 + k];
         if (lab >= E2) {
             add_edge(t, star.edge_others[k]);
-            if (lab == E3) add_triangle(s, t, star.edge_others[k]);
+            if (lab == E3) add_triangle(s32, t, star.edge_others[k]);
         }
     }
     for (size_t k = 0; k < n_t; ++k)
@@ -173,7 +175,7 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
 namespace {
 
 template <size_t W>
-void sort_row(std::array<int64_t, W>& r) {
+void sort_row(std::array<int32_t, W>& r) {
     if (r[0] > r[1]) std::swap(r[0], r[1]);
     if constexpr (W == 3) {
         if (r[1] > r[2]) std::swap(r[1], r[2]);
@@ -184,7 +186,7 @@ void sort_row(std::array<int64_t, W>& r) {
 // Rows sorted within, then in lexicographic order, repeats dropped, flat: a counting
 // sort by the first vertex, then a sort of each (short) bucket.
 template <size_t W>
-std::vector<int64_t> canonical(const std::vector<std::array<int64_t, W>>& rows,
+std::vector<int64_t> canonical(const std::vector<std::array<int32_t, W>>& rows,
                                int64_t n_vertices) {
     std::vector<int64_t> start(n_vertices + 1, 0);
     for (auto r : rows) {
@@ -192,7 +194,7 @@ std::vector<int64_t> canonical(const std::vector<std::array<int64_t, W>>& rows,
         ++start[r[0] + 1];
     }
     for (int64_t v = 0; v < n_vertices; ++v) start[v + 1] += start[v];
-    std::vector<std::array<int64_t, W>> sorted(rows.size());
+    std::vector<std::array<int32_t, W>> sorted(rows.size());
     std::vector<int64_t> fill(start.begin(), start.end() - 1);
     for (auto r : rows) {
         sort_row(r);

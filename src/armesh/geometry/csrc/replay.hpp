@@ -17,9 +17,11 @@ enum Label : uint8_t { V0 = 0, V1, E0, E1, E2, E3, F0, F1, F2 };
 // The star of a vertex: its edge and triangle ids ascending, the far vertex of each
 // edge and the far pair of each triangle (in the triangle's stored order), and where
 // each of that pair is among the edges' far vertices (its first position; -1: none).
+// Ids are int32 here and in the Replay (IdLists' limit): half the memory traffic of a
+// replay, which is bound by cache misses on these arrays.
 struct Star {
-    std::vector<int64_t> edge_ids, triangle_ids, edge_others;
-    std::vector<std::array<int64_t, 2>> triangle_others;
+    std::vector<int32_t> edge_ids, triangle_ids, edge_others;
+    std::vector<std::array<int32_t, 2>> triangle_others;
     std::vector<std::array<int32_t, 2>> triangle_edges;
     size_t size() const { return 1 + edge_ids.size() + triangle_ids.size(); }
 };
@@ -42,20 +44,20 @@ public:
     void apply(int64_t s, bool midpoint, const Vec3& offset, const uint8_t* topo, const Star& star);
 
     const std::vector<Vec3>& positions() const { return positions_; }
-    const std::vector<std::array<int64_t, 2>>& edges() const { return edges_; }
-    const std::vector<std::array<int64_t, 3>>& triangles() const { return triangles_; }
+    const std::vector<std::array<int32_t, 2>>& edges() const { return edges_; }
+    const std::vector<std::array<int32_t, 3>>& triangles() const { return triangles_; }
     // Canonical rows (each sorted, rows in lexicographic order, no repeats) of the
     // current complex, flat: 2 (3) ids per row.
     std::vector<int64_t> canonical_edges() const;
     std::vector<int64_t> canonical_triangles() const;
 
 private:
-    void add_edge(int64_t u, int64_t v);
-    void add_triangle(int64_t u, int64_t v, int64_t w);
+    void add_edge(int32_t u, int32_t v);
+    void add_triangle(int32_t u, int32_t v, int32_t w);
 
     std::vector<Vec3> positions_;
-    std::vector<std::array<int64_t, 2>> edges_;
-    std::vector<std::array<int64_t, 3>> triangles_;
+    std::vector<std::array<int32_t, 2>> edges_;
+    std::vector<std::array<int32_t, 3>> triangles_;
     IdLists edges_of_, triangles_of_;  // per vertex: its edge (triangle) ids, ascending
     // per vertex: its position among the far vertices of the star being read; -1 outside
     // star() (an index there, so finding a triangle's edges costs no search)

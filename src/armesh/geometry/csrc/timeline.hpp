@@ -16,10 +16,12 @@ struct Occurrences {
     std::vector<int64_t> birth, death;             // death -1: alive at the end
     std::vector<int64_t> current;                  // simplex id -> its latest occurrence
 
-    void born(int64_t id, const std::array<int64_t, W>& v, int64_t level) {
+    void born(int64_t id, const std::array<int32_t, W>& v, int64_t level) {
         if (static_cast<size_t>(id) >= current.size()) current.resize(id + 1, -1);
         current[id] = static_cast<int64_t>(vertices.size());
-        vertices.push_back(v);
+        std::array<int64_t, W> wide;
+        for (size_t k = 0; k < W; ++k) wide[k] = v[k];
+        vertices.push_back(wide);
         birth.push_back(level);
         death.push_back(-1);
     }
