@@ -1,0 +1,87 @@
+"""Sampling settings of one checkpoint, compared on the VALIDATION split (never on the
+held-out shapes that judge the run): `armesh generate` per setting, then `armesh evaluate`
+against the cache's val split with novelty against its train split.
+
+    python experiments/sampling_settings.py CKPT --cache CACHE -o DIR \
+        --setting top_p=0.9 --setting temperature=0.7,top_p=0.9 --setting top_k=5
+
+Writes DIR/<setting>/ (samples and evaluation) and DIR/sampling_settings.md (one row
+per setting at 100% of the splits). An analysis: the run's reported figures keep the
+setting its config fixed before training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+FLAGS = {"temperature": "--temperature", "top_k": "--top-k", "top_p": "--top-p"}
+
+
+def parse_setting(text: str) -> dict[str, str]:
+    """'temperature=0.7,top_p=0.9' -> {'temperature': '0.7', 'top_p': '0.9'}."""
+    setting = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        if not sep or key not in FLAGS:
+            raise SystemExit(f"setting {text!r}: expected key=value pairs of {sorted(FLAGS)}")
+        setting[key] = value
+    return setting
+
+
+def run(cmd: list[str]) -> None:
+    print("+", " ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True)
+
+
+def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
+    out = args.output / name
+    armesh = [sys.executable, "-m", "armesh.cli.main"]
+    if not (out / "samples" / "samples.json").exists():
+        flags = [x for key, value in setting.items() for x in (FLAGS[key], value)]
+        run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n), "--seed",
+             str(args.seed), "--no-render", "-q", "-o", str(out / "samples"), *flags])
+    run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
+         "--train", str(args.cache), "--no-fid", "--points", str(args.points),
+         "-o", str(out)])
+    return json.loads((out / "evaluation.json").read_text())
+
+
+def table(results: dict[str, dict]) -> str:
+    lines = ["| setting | COV % | MMD x1e3 | 1-NNA % | near % | copies % | |V| |",
+             "|---|---|---|---|---|---|---|"]
+    for name, result in results.items():
+        full = max(result["rows"], key=lambda r: r["ratio"])
+        novelty = result["novelty"]["training shapes"]
+        lines.append(f"| {name} | {full['cov_cd_pct']:.1f} | {full['mmd_cd_x1e3']:.2f} | "
+                     f"{full['1nna_cd_pct']:.1f} | {novelty['near_pct']:.1f} | "
+                     f"{novelty['copies_pct']:.1f} | {full['vertices']:.0f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--cache", type=Path, required=True, help="the run's token cache")
+    parser.add_argument("--setting", action="append", required=True,
+                        help="key=value[,key=value] of temperature, top_k, top_p")
+    parser.add_argument("-n", type=int, default=64)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--points", type=int, default=512)
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    args = parser.parse_args()
+    settings = {text.replace(",", "_").replace("=", "-"): parse_setting(text)
+                for text in args.setting}
+    results = {name: evaluate_setting(args, name, s) for name, s in settings.items()}
+    report = (f"# Sampling settings of {args.checkpoint}\n\n{args.n} samples each (seed "
+              f"{args.seed}) against the val split of {args.cache}, novelty against its "
+              f"train split; 100% of the splits.\n\n{table(results)}\n")
+    (args.output / "sampling_settings.md").write_text(report)
+    print(report)
+
+
+if __name__ == "__main__":
+    main()
