@@ -79,3 +79,33 @@ def test_folder_shape_sets_take_categories_from_subfolders(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ShapeSetError, match="no meshes"):
         load_shapes(tmp_path / "empty")
+
+
+def test_exact_copies_are_copies_only_with_points_drawn_by_content():
+    train = [s.complex for s in procedural(6, 0)]
+    heldout = [s.complex for s in procedural(6, 1000)]
+    copies = train[::-1]  # the same shapes, drawn again from other places in the list
+
+    def by_content(shapes):
+        return sample_point_clouds(shapes, n=256, by_content=True)
+
+    nov = novelty(by_content(copies), by_content(heldout), by_content(train))
+    assert nov.copies_pct == 100 and (nov.sample_distance == 0).all()
+    assert (nov.sample_nearest == np.arange(len(train))[::-1]).all()
+    # independent draws (seed + index) put a shape about as far from its own copy as a
+    # new shape is from its nearest training shape: most copies would not count
+    indep = novelty(sample_point_clouds(copies, n=256, seed=1000),
+                    sample_point_clouds(heldout, n=256, seed=1),
+                    sample_point_clouds(train, n=256, seed=2))
+    assert indep.copies_pct < 100 and (indep.sample_distance > 0).all()
+
+
+def test_content_seed_follows_the_arrays():
+    from armesh.eval.metrics import content_seed
+
+    a, b = [s.complex for s in procedural(2, 0)][:2]
+    assert content_seed(a) == content_seed(type(a)(a.vertices.copy(), a.edges.copy(),
+                                                     a.triangles.copy()))
+    assert content_seed(a) != content_seed(b)
+    moved = type(a)(a.vertices + 1e-6, a.edges, a.triangles)
+    assert content_seed(moved) != content_seed(a)

@@ -70,6 +70,7 @@ from armesh.geometry.io import normalize_unit_cube
 __all__ = [
     "sample_points",
     "sample_point_clouds",
+    "content_seed",
     "chamfer_matrix",
     "emd_matrix",
     "mmd_cov_1nna",
@@ -102,9 +103,26 @@ def sample_points(complex, n: int = 2048, seed: int = 0, *, normalize: bool = Tr
     return points.astype(np.float32)
 
 
-def sample_point_clouds(complexes, n: int = 2048, seed: int = 0, **kw) -> np.ndarray:
-    """(len(complexes), n, 3) float32: :func:`sample_points` of each, seeds ``seed + i``."""
-    return np.stack([sample_points(c, n, seed + i, **kw) for i, c in enumerate(complexes)])
+def content_seed(complex) -> int:
+    """A seed made from the complex's arrays: equal complexes get equal seeds."""
+    digest = hashlib.sha256()
+    for array in (complex.vertices, complex.edges, complex.triangles):
+        array = np.ascontiguousarray(array)
+        digest.update(str((array.dtype.str, array.shape)).encode())
+        digest.update(array.tobytes())
+    return int.from_bytes(digest.digest()[:4], "little")
+
+
+def sample_point_clouds(complexes, n: int = 2048, seed: int = 0, *, by_content: bool = False,
+                        **kw) -> np.ndarray:
+    """(len(complexes), n, 3) float32: :func:`sample_points` of each, seeds ``seed + i``;
+    or, ``by_content``, ``seed +`` :func:`content_seed`, so that a shape and its exact copy
+    get the same points: with independent draws, two samplings of one shape lie about as
+    far apart (Chamfer, 512 points) as a new shape from its nearest training shape, and a
+    copy would not look like one."""
+    seeds = [(seed + (content_seed(c) if by_content else i)) % 2**32
+             for i, c in enumerate(complexes)]
+    return np.stack([sample_points(c, n, s, **kw) for s, c in zip(seeds, complexes)])
 
 
 # ======================================================================= Chamfer

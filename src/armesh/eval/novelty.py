@@ -126,14 +126,18 @@ def novelty_section(pscs, references, train_spec, out, *, points: int = 2048):
     from armesh.eval.shapesets import is_cache, load_shapes
 
     originals = load_shapes(train_spec, "train", originals=True)
-    sample_clouds = sample_point_clouds([p.lod() for p in pscs], n=points)
-    heldout_clouds = sample_point_clouds([r.complex for r in references], n=points, seed=1)
-    train_clouds = sample_point_clouds([s.complex for s in originals], n=points, seed=2)
+    # points drawn by content: an exact copy of a training shape lies at distance 0
+    def clouds_of(complexes):
+        return sample_point_clouds(complexes, n=points, by_content=True)
+
+    sample_clouds = clouds_of([p.lod() for p in pscs])
+    heldout_clouds = clouds_of([r.complex for r in references])
+    train_clouds = clouds_of([s.complex for s in originals])
     sets = {"training shapes": (originals, novelty(sample_clouds, heldout_clouds, train_clouds))}
     if is_cache(train_spec):  # augmented copies too: a copy of a copy is a copy
         everything = load_shapes(train_spec, "train")
         if len(everything) > len(originals):
-            clouds = sample_point_clouds([s.complex for s in everything], n=points, seed=3)
+            clouds = clouds_of([s.complex for s in everything])
             sets["every training sequence"] = (everything,
                                                novelty(sample_clouds, heldout_clouds, clouds))
     categories = [sample_category(p) for p in pscs]
