@@ -6,7 +6,8 @@ against the cache's val split with novelty against its train split.
         --setting top_p=0.9 --setting temperature=0.7,top_p=0.9 --setting top_k=5
 
 Writes DIR/<setting>/ (samples and evaluation) and DIR/sampling_settings.md (one row
-per setting at 100% of the splits). An analysis: the run's reported figures keep the
+per setting at 100% of the splits). A rerun keeps the samples and evaluations already
+written (a cut-off run goes on where it stopped). An analysis: the run's reported figures keep the
 setting its config fixed before training.
 """
 
@@ -44,10 +45,13 @@ def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
         flags = [x for key, value in setting.items() for x in (FLAGS[key], value)]
         run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n), "--seed",
              str(args.seed), "--no-render", "-q", "-o", str(out / "samples"), *flags])
-    run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
-         "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-         "-o", str(out)])
-    return json.loads((out / "evaluation.json").read_text())
+    evaluation = out / "evaluation.json"
+    samples = out / "samples" / "samples.json"
+    if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
+        run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
+             "--train", str(args.cache), "--no-fid", "--points", str(args.points),
+             "-o", str(out)])
+    return json.loads(evaluation.read_text())
 
 
 def table(results: dict[str, dict]) -> str:
