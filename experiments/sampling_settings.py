@@ -51,18 +51,22 @@ def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
         run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
              "--train", str(args.cache), "--no-fid", "--points", str(args.points),
              "-o", str(out)])
-    return json.loads(evaluation.read_text())
+    result = json.loads(evaluation.read_text())
+    rows = json.loads(samples.read_text())
+    result["budget_pct"] = 100 * sum(r["stop"] == "budget" for r in rows) / len(rows)
+    return result
 
 
 def table(results: dict[str, dict]) -> str:
-    lines = ["| setting | COV % | MMD x1e3 | 1-NNA % | near % | copies % | |V| |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| setting | COV % | MMD x1e3 | 1-NNA % | near % | copies % | |V| | |F| / |V| "
+             "| at the token budget % |", "|---|---|---|---|---|---|---|---|---|"]
     for name, result in results.items():
         full = max(result["rows"], key=lambda r: r["ratio"])
         novelty = result["novelty"]["training shapes"]
         lines.append(f"| {name} | {full['cov_cd_pct']:.1f} | {full['mmd_cd_x1e3']:.2f} | "
                      f"{full['1nna_cd_pct']:.1f} | {novelty['near_pct']:.1f} | "
-                     f"{novelty['copies_pct']:.1f} | {full['vertices']:.0f} |")
+                     f"{novelty['copies_pct']:.1f} | {full['vertices']:.0f} | "
+                     f"{full['triangles'] / full['vertices']:.2f} | {result['budget_pct']:.0f} |")
     return "\n".join(lines)
 
 
