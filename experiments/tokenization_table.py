@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.data.datamodule import TokenShards
+from armesh.data.datamodule import decoded_records
 from armesh.data.sources import procedural
-from armesh.eval.metrics import mmd_cov_1nna
+from armesh.eval.metrics import content_seed, mmd_cov_1nna
 from armesh.eval.novelty import novelty
 from armesh.eval.render import contact_sheet, normalization, render, save_png
 from armesh.eval.surface import sample_surface
@@ -93,17 +93,22 @@ def clouds_in_own_frames(shapes, n: int, seed: int) -> np.ndarray:
                      for i, sc in enumerate(shapes)])
 
 
+def clouds_by_content(shapes, n: int) -> np.ndarray:
+    """As clouds_in_own_frames, each shape's points drawn by its content: an exact copy
+    of a training shape lies at distance 0 (novelty's copies)."""
+    return np.stack([cloud_in_frame(sc, normalization(sc), n, content_seed(sc))
+                     for sc in shapes])
+
+
 def held_out(n: int, seed: int):
     return [s.complex for s in procedural(n_per_category=n, seed=seed, categories=["bench"])]
 
 
-def training_shapes(job: Path, n: int):
-    """The procedural benches of the training split (seeds 0..n-1 minus the val names)."""
+def training_shapes(job: Path):
+    """The original (unaugmented) training shapes as the job's model saw them: decoded
+    from its cache, so a sample that repeats one is equal to it array for array."""
     _, info = read_checkpoint(checkpoint_of(job))
-    val = {i["name"].split("#")[0] for _, i in
-           TokenShards(info.cache_dir, "val", shuffle=False).samples(with_info=True)}
-    return [s.complex for s in procedural(n_per_category=n, seed=0, categories=["bench"])
-            if s.name not in val]
+    return [s.complex for s in decoded_records(info.cache_dir, "train", originals=True)]
 
 
 def wall_time(job: Path) -> str:
@@ -116,7 +121,7 @@ def wall_time(job: Path) -> str:
     return f"{seconds // 60} min {seconds % 60} s"
 
 
-def evaluate_job(job, references, train_clouds, heldout_clouds, points, out):
+def evaluate_job(job, references, heldout_clouds, points, out):
     kind, samples = load_samples(job)
     full = [s.lod(1.0) for s in samples]
     frames = [normalization(c) for c in full]
@@ -133,7 +138,8 @@ def evaluate_job(job, references, train_clouds, heldout_clouds, points, out):
         row[f"1nna_{tag}"] = metrics["1nna_cd_pct"]
         images += [render(c, size=112, frame=f) for c, f in zip(prefixes[:8], frames[:8])]
         if fraction == 1.0:
-            nov = novelty(clouds, heldout_clouds, train_clouds)
+            nov = novelty(clouds_by_content(full, points), heldout_clouds,
+                          clouds_by_content(training_shapes(job), points))
             row.update(near_pct=nov.near_pct, copies_pct=nov.copies_pct)
     tokens = np.array([len(s.ids) for s in samples], dtype=float)
     elements = np.array([s.psc.n_vertices if s.psc is not None else c.n_triangles
@@ -173,24 +179,24 @@ def paper_lines() -> list[str]:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("sweep", type=Path, help="multirun/tokenization_table/<date>")
+    parser.add_argument("sweeps", type=Path, nargs="+",
+                        help="multirun/tokenization_table/<date>; a sweep resumed in later "
+                             "sessions: every date folder (a later folder's job wins)")
     parser.add_argument("-o", "--output", type=Path, required=True)
     parser.add_argument("--n-reference", type=int, default=64)
     parser.add_argument("--reference-seed", type=int, default=100_000)
-    parser.add_argument("--n-train", type=int, default=600, help="seeds 0..n-1 of the run")
     parser.add_argument("--points", type=int, default=2048)
     args = parser.parse_args(argv)
-    jobs = {job.name: job for job in args.sweep.iterdir()
+    jobs = {job.name: job for sweep in args.sweeps for job in sorted(sweep.iterdir())
             if list((job / "samples").glob("sample_*.ids.json"))}
     if not jobs:
-        sys.exit(f"{args.sweep}: no job with samples (sample_*.ids.json)")
+        sys.exit(f"{' '.join(map(str, args.sweeps))}: no job with samples (sample_*.ids.json)")
     args.output.mkdir(parents=True, exist_ok=True)
     references = held_out(args.n_reference, args.reference_seed)
     ref_clouds = clouds_in_own_frames(references, args.points, seed=1)
-    train_clouds = clouds_in_own_frames(training_shapes(next(iter(jobs.values())), args.n_train),
-                                        args.points, seed=100_000)
-    rows = [evaluate_job(jobs[k], ref_clouds, train_clouds, ref_clouds, args.points,
-                         args.output) for k in ORDER if k in jobs]
+    heldout_by_content = clouds_by_content(references, args.points)
+    rows = [evaluate_job(jobs[k], ref_clouds, heldout_by_content, args.points, args.output)
+            for k in ORDER if k in jobs]
     (args.output / "table.json").write_text(json.dumps(rows, indent=1))
     lines = table_lines(rows)
     (args.output / "table.md").write_text("\n".join(lines + [""] + paper_lines()) + "\n")

@@ -291,7 +291,7 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
 
 def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):
     """The real multirun (three tokenizers), cut off and run again: every job resumes
-    from its own last.ckpt; then the table script reads the newest sweep."""
+    from its own last.ckpt; then the table script reads both sweeps (the newer wins)."""
     args = ["+experiment=tokenization_table", "model=tiny", "data.source.n_per_category=4",
             "data.vocab_size=700", "data.val_fraction=0.3", "data.n_augment=0",
             "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=1",
@@ -310,8 +310,8 @@ def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):
         assert f"resuming from {sweeps[0] / kind / 'checkpoints' / 'last.ckpt'}" in second.stdout
     report = tmp_path / "report"
     proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "tokenization_table.py"),
-                           str(sweeps[1]), "-o", str(report), "--n-reference", "4",
-                           "--n-train", "4", "--points", "128"],
+                           *map(str, sweeps), "-o", str(report), "--n-reference", "4",
+                           "--points", "128"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = [line for line in (report / "table.md").read_text().splitlines()
