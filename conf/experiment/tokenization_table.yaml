@@ -3,7 +3,7 @@
 # ids, face_order and bpt on their own ids), with the same model, shapes, optimizer,
 # token budget per step and number of steps, unconditional, on procedural benches.
 #   python -m armesh.train +experiment=tokenization_table
-# then: python experiments/tokenization_table.py multirun/tokenization_table/<date>
+# then: python experiments/tokenization_table.py multirun/tokenization_table/<date> [...]
 # A cut-off sweep resumes job by job (ckpt_path: last finds multirun/<task>/*/<tokenizer>/).
 # The paper's setting: trainer=gpu model=paper data=shapenet_meshgpt data.categories=[bench]
 defaults:
