@@ -7,8 +7,8 @@ against the cache's val split with novelty against its train split.
 
 Writes DIR/<setting>/ (samples and evaluation) and DIR/sampling_settings.md (one row
 per setting at 100% of the splits). A rerun keeps the samples and evaluations already
-written (a cut-off run goes on where it stopped). An analysis: the run's reported figures keep the
-setting its config fixed before training.
+written (a cut-off run goes on where it stopped). An analysis: the run's reported
+figures keep the setting its config fixed before training.
 """
 
 from __future__ import annotations
@@ -40,13 +40,12 @@ def run(cmd: list[str]) -> None:
 
 def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     out = args.output / name
+    samples, evaluation = out / "samples" / "samples.json", out / "evaluation.json"
     armesh = [sys.executable, "-m", "armesh.cli.main"]
-    if not (out / "samples" / "samples.json").exists():
+    if not samples.exists():
         flags = [x for key, value in setting.items() for x in (FLAGS[key], value)]
         run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n), "--seed",
              str(args.seed), "--no-render", "-q", "-o", str(out / "samples"), *flags])
-    evaluation = out / "evaluation.json"
-    samples = out / "samples" / "samples.json"
     if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
         run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
              "--train", str(args.cache), "--no-fid", "--points", str(args.points),

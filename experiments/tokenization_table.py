@@ -61,7 +61,8 @@ def checkpoint_of(job: Path) -> Path:
 
 
 def load_samples(job: Path):
-    """(kind, Samples) of one job: ids from the writer's files, PSCs beside them."""
+    """(checkpoint info, Samples) of one job: ids from the writer's files, PSCs beside
+    them."""
     _, info = read_checkpoint(checkpoint_of(job))
     tokenizer = info.tokenizer()
     samples = []
@@ -74,7 +75,7 @@ def load_samples(job: Path):
                               tokenizer=tokenizer))
     if not samples:
         raise SystemExit(f"{job}/samples: no sample_*.ids.json (did the run finish?)")
-    return info.tokenizer_kind, samples
+    return info, samples
 
 
 def cloud_in_frame(sc, frame, n: int, seed: int) -> np.ndarray:
@@ -87,27 +88,22 @@ def cloud_in_frame(sc, frame, n: int, seed: int) -> np.ndarray:
     return ((points - center) * scale).astype(np.float32)
 
 
-def clouds_in_own_frames(shapes, n: int, seed: int) -> np.ndarray:
-    """Point clouds of whole shapes, each in its own frame (as the full samples are)."""
-    return np.stack([cloud_in_frame(sc, normalization(sc), n, seed + i)
+def clouds_in_own_frames(shapes, n: int, seed: int | None) -> np.ndarray:
+    """Point clouds of whole shapes, each in its own frame (as the full samples are),
+    seeds `seed + i`; or, `seed=None`, each drawn by its content (an exact copy of a
+    training shape lies at distance 0: novelty's copies)."""
+    return np.stack([cloud_in_frame(sc, normalization(sc), n,
+                                    content_seed(sc) if seed is None else seed + i)
                      for i, sc in enumerate(shapes)])
-
-
-def clouds_by_content(shapes, n: int) -> np.ndarray:
-    """As clouds_in_own_frames, each shape's points drawn by its content: an exact copy
-    of a training shape lies at distance 0 (novelty's copies)."""
-    return np.stack([cloud_in_frame(sc, normalization(sc), n, content_seed(sc))
-                     for sc in shapes])
 
 
 def held_out(n: int, seed: int):
     return [s.complex for s in procedural(n_per_category=n, seed=seed, categories=["bench"])]
 
 
-def training_shapes(job: Path):
+def training_shapes(info):
     """The original (unaugmented) training shapes as the job's model saw them: decoded
     from its cache, so a sample that repeats one is equal to it array for array."""
-    _, info = read_checkpoint(checkpoint_of(job))
     return [s.complex for s in decoded_records(info.cache_dir, "train", originals=True)]
 
 
@@ -122,7 +118,8 @@ def wall_time(job: Path) -> str:
 
 
 def evaluate_job(job, references, heldout_clouds, points, out):
-    kind, samples = load_samples(job)
+    info, samples = load_samples(job)
+    kind = info.tokenizer_kind
     full = [s.lod(1.0) for s in samples]
     frames = [normalization(c) for c in full]
     row = {"tokenizer": kind, "n_samples": len(samples), "wall_time": wall_time(job),
@@ -138,8 +135,8 @@ def evaluate_job(job, references, heldout_clouds, points, out):
         row[f"1nna_{tag}"] = metrics["1nna_cd_pct"]
         images += [render(c, size=112, frame=f) for c, f in zip(prefixes[:8], frames[:8])]
         if fraction == 1.0:
-            nov = novelty(clouds_by_content(full, points), heldout_clouds,
-                          clouds_by_content(training_shapes(job), points))
+            nov = novelty(clouds_in_own_frames(full, points, None), heldout_clouds,
+                          clouds_in_own_frames(training_shapes(info), points, None))
             row.update(near_pct=nov.near_pct, copies_pct=nov.copies_pct)
     tokens = np.array([len(s.ids) for s in samples], dtype=float)
     elements = np.array([s.psc.n_vertices if s.psc is not None else c.n_triangles
@@ -194,7 +191,7 @@ def main(argv=None):
     args.output.mkdir(parents=True, exist_ok=True)
     references = held_out(args.n_reference, args.reference_seed)
     ref_clouds = clouds_in_own_frames(references, args.points, seed=1)
-    heldout_by_content = clouds_by_content(references, args.points)
+    heldout_by_content = clouds_in_own_frames(references, args.points, None)
     rows = [evaluate_job(jobs[k], ref_clouds, heldout_by_content, args.points, args.output)
             for k in ORDER if k in jobs]
     (args.output / "table.json").write_text(json.dumps(rows, indent=1))

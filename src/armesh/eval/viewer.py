@@ -116,11 +116,9 @@ def _sorted_events(item, level, delta):
     """The events ordered by (item, level). Within an (item, level) group only the sum
     of the deltas counts, so one plain sort of a packed int64 (item, level, delta) does
     it: several times faster than np.lexsort's two stable passes and gathers."""
-    if not len(item) or level.min() < 0 or item.min() < 0:
-        sort = np.lexsort((level, item))
-        return item[sort], level[sort], delta[sort]
-    level_bits = int(level.max()).bit_length()
-    if 2 + level_bits + int(item.max()).bit_length() > 62:
+    level_bits = int(level.max()).bit_length() if len(level) else 0
+    if (not len(item) or level.min() < 0 or item.min() < 0
+            or 2 + level_bits + int(item.max()).bit_length() > 62):
         sort = np.lexsort((level, item))
         return item[sort], level[sort], delta[sort]
     # bit fields (shifts and masks unpack them faster than divisions): item, level, delta
