@@ -16,7 +16,7 @@ find_package(nanobind CONFIG REQUIRED)
 set(CORE src/armesh/geometry/csrc)
 nanobind_add_module(_gslim_core NB_STATIC NOMINSIZE
   ${CORE}/module.cpp ${CORE}/gslim.cpp ${CORE}/quadrics.cpp ${CORE}/replay.cpp
-  ${CORE}/splits.cpp ${CORE}/timeline.cpp ${CORE}/obj_reader.cpp
+  ${CORE}/splits.cpp ${CORE}/lod.cpp ${CORE}/timeline.cpp ${CORE}/obj_reader.cpp
   ${CORE}/jsonl.cpp ${CORE}/jsonl_reader.cpp ${CORE}/components.cpp)
 # the Python reference and the core must round the same operations the same way: no
 # fused multiply-add, no fast-math (the results are compared bit for bit)

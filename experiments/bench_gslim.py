@@ -84,6 +84,7 @@ def worker(method: str, name: str) -> dict:
                 psc.lod(n_vertices=max(1, n_vertices))
                 times.append(time.perf_counter() - t0)
             out["lod_max_ms"] = 1000 * max(times)
+            out["loaded_lod_ms"] = first_lod_of_loaded(psc)
             out["tokens_per_vertex"] = psc.raw_tokens_per_vertex()
     elif method == "libpsc":
         from armesh.geometry.libpsc import import_libpsc, libpsc_input
@@ -102,6 +103,23 @@ def worker(method: str, name: str) -> dict:
         out["seconds"] = time.perf_counter() - t0
     out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
+
+
+def first_lod_of_loaded(psc) -> float:
+    """ms of the first `lod()` of the PSC read back from a file: nothing is remembered
+    there, so it is a full replay (encode's PSC knows its full complex)."""
+    import tempfile
+    from pathlib import Path
+
+    from armesh.geometry.psc import PSC
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.psc.jsonl"
+        psc.save(path)
+        loaded = PSC.load(path)
+        t0 = time.perf_counter()
+        loaded.lod()
+        return 1000 * (time.perf_counter() - t0)
 
 
 def measure(method, name, timeout=600):
@@ -128,10 +146,11 @@ def ratio(a: dict, b: dict):
 
 def mesh_table(names) -> list[str]:
     lines = [
-        "| mesh | vertices | components | ours s | splits/s | Qhull s | lod max ms | peak MB "
+        "| mesh | vertices | components | ours s | splits/s | Qhull s | lod max ms "
+        "| loaded lod ms | peak MB "
         "| Python reference s | libpsc s | QSlim 1% s | ours / QSlim | Python / ours "
         "| libpsc / ours |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in names:
         ours, ref, qslim = measure("ours", name), measure("python", name), measure("qslim", name)
@@ -141,7 +160,8 @@ def mesh_table(names) -> list[str]:
         lines.append("| " + " | ".join([
             name, str(ours.get("vertices", "-")), str(ours.get("components", "-")),
             fmt(ours.get("seconds")), fmt(rate, ".0f"), fmt(ours.get("qhull")),
-            fmt(ours.get("lod_max_ms"), ".1f"), fmt(ours.get("peak_mb"), ".0f"),
+            fmt(ours.get("lod_max_ms"), ".1f"), fmt(ours.get("loaded_lod_ms"), ".1f"),
+            fmt(ours.get("peak_mb"), ".0f"),
             fmt(ref.get("seconds"), ".2f"),
             fmt(lib.get("seconds"), ".2f") if "failed" not in lib else lib["failed"],
             fmt(qslim.get("seconds")), ratio(ours, qslim), ratio(ref, ours),
@@ -184,7 +204,9 @@ def main():
         "ours = `gslim.encode` of a loaded complex to a PSC object (compiled core); Python "
         "reference = the same encode in `ReferenceGSlim` (bit-identical output); libpsc "
         f"capped at {LIBPSC_CAP} s; QSlim = fast-simplification to 1% of the vertices. "
-        "lod max ms = the slowest `PSC.lod(n)` for n in 1, 2, 10%, 50%, 100%. "
+        "lod max ms = the slowest `PSC.lod(n)` for n in 1, 2, 10%, 50%, 100% of encode's "
+        "PSC (which remembers its full complex: a level is its image); loaded lod ms = the "
+        "first `lod()` of that PSC read back from a file (a full replay, remembered after). "
         "Peak = the process's max RSS.",
         "",
         *mesh_table(args.meshes),

@@ -572,6 +572,7 @@ class NativeGSlim:
         _check_input(sc)
         self.settings = settings
         self.n_input = sc.n_vertices
+        self._input = sc
         self._run = core.native().GSlimRun(
             np.ascontiguousarray(sc.vertices, dtype=np.float64),
             np.ascontiguousarray(sc.edges, dtype=np.int64).reshape(-1, 2),
@@ -627,7 +628,12 @@ class NativeGSlim:
         if self.n_alive != 1:
             raise ValueError("the run has not reached one vertex")
         root, vsid, midpoint, offset, topo, topo_offsets = self._run.to_splits()
-        splits = SplitList(SplitArrays(vsid, midpoint.astype(bool), offset, topo, topo_offsets))
+        arrays = SplitArrays(vsid, midpoint.astype(bool), offset, topo, topo_offsets)
+        # the splits rebuild the input exactly, so its simplices renumbered are the full
+        # complex (tests/test_lod.py checks that on every mesh)
+        psc_id = self.psc_vertex_ids()
+        arrays.remember_full_complex(psc_id[self._input.edges], psc_id[self._input.triangles])
+        splits = SplitList(arrays)
         return PSC(tuple(float(x) for x in root), splits, {"gslim": self.settings.as_dict()})
 
     @property

@@ -49,6 +49,10 @@ FORMAT_VERSION = 1
 FORBIDDEN_EDGE_LABELS = {F0: (E1,), F1: (E0,), F2: (E0, E1)}
 
 
+# A replay costs about as much per split as mapping 25 rows of the full complex
+# (bunny, compiled core: 0.8 us per split against 30 ns per row): below that, PSC.lod
+# replays even when the full complex is known.
+ROWS_PER_SPLIT = 25
 PSC_SUFFIXES = (".psc.jsonl", ".psc")  # ours (a header and JSON lines), libpsc's text
 
 
@@ -99,9 +103,27 @@ class SplitArrays:
     offset: np.ndarray  # (k, 3) float64
     topo: np.ndarray  # (sum of star sizes,) uint8
     topo_offsets: np.ndarray  # (k + 1,) int64, starting at 0
+    # The complex after every split as (edges, triangles) rows of PSC ids, once known:
+    # PSC.lod then maps it down to any level instead of replaying the splits (a level is
+    # the full complex's image: geometry/csrc/lod.hpp says why).
+    _full: list = field(default_factory=list, init=False, repr=False)
+
+    def __post_init__(self):
+        # the remembered full complex must stay the one these splits build
+        for a in (self.vsid, self.midpoint, self.offset, self.topo, self.topo_offsets):
+            a.flags.writeable = False
 
     def __len__(self) -> int:
         return len(self.vsid)
+
+    def remember_full_complex(self, edges: np.ndarray, triangles: np.ndarray) -> None:
+        """Keep the complex after every split: rows of PSC ids, in any order (copied)."""
+        self._full[:] = [(np.array(edges, dtype=np.int64, order="C").reshape(-1, 2),
+                          np.array(triangles, dtype=np.int64, order="C").reshape(-1, 3))]
+
+    def full_complex(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The remembered complex after every split, or None."""
+        return self._full[0] if self._full else None
 
     @classmethod
     def from_splits(cls, splits) -> "SplitArrays | None":
@@ -358,9 +380,18 @@ class PSC:
         native, arrays = core.native(), self.split_arrays()
         if native is None or arrays is None:
             return self.replay(n_splits).to_complex()
+        full = arrays.full_complex()
         try:
-            vertices, edges, triangles = native.replay(*arrays.native_args(self.root), n_splits,
-                                                       True)
+            if full is not None and n_splits * ROWS_PER_SPLIT > len(full[0]) + len(full[1]):
+                vertices, edges, triangles = native.lod_from_full(
+                    *arrays.native_args(self.root), n_splits, *full)
+                if n_splits == len(arrays):  # canonical rows map faster than encode's
+                    arrays.remember_full_complex(edges, triangles)
+            else:
+                vertices, edges, triangles = native.replay(*arrays.native_args(self.root),
+                                                           n_splits, True)
+                if n_splits == len(arrays):  # every split checked: later levels map it
+                    arrays.remember_full_complex(edges, triangles)
         except ValueError as exc:
             raise PSCError(str(exc)) from None
         return SimplicialComplex(vertices, edges, triangles)  # canonical from the core

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "arrays.hpp"
+#include "prefetch.hpp"
 
 namespace armesh {
 
@@ -37,6 +38,13 @@ public:
     uint32_t size(int64_t list) const { return slots_[list].size; }
 
     void clear(int64_t list) { slots_[list].size = 0; }
+
+    // Hints for a replay that knows which lists it reads next (prefetch.hpp).
+    void prefetch_slot(int64_t list) const { prefetch(&slots_[list]); }
+    void prefetch_ids(int64_t list) const {
+        prefetch(begin(list));
+        if (size(list) > 8) prefetch(end(list) - 1);  // a list may straddle two lines
+    }
 
     // Append `id`; the callers keep every list ascending by appending only ids larger
     // than those already in it.

@@ -14,6 +14,7 @@
 #include "gslim.hpp"
 #include "jsonl.hpp"
 #include "jsonl_reader.hpp"
+#include "lod.hpp"
 #include "obj_reader.hpp"
 #include "quadrics.hpp"
 #include "splits.hpp"
@@ -183,6 +184,20 @@ nb::tuple py_replay(std::array<double, 3> root, const Column<int64_t>& vsid,
                           to_numpy(state.canonical_triangles(), 3));
 }
 
+nb::tuple py_lod_from_full(std::array<double, 3> root, const Column<int64_t>& vsid,
+                           const Column<uint8_t>& midpoint, const Offsets& offset,
+                           const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets,
+                           int64_t n_splits, const Edges& full_edges,
+                           const Triangles& full_triangles) {
+    const SplitView sp = split_view(root, vsid, midpoint, offset, topo, topo_offsets);
+    LevelOfDetail lod = lod_from_full(sp, n_splits, full_edges.data(),
+                                      static_cast<int64_t>(full_edges.shape(0)),
+                                      full_triangles.data(),
+                                      static_cast<int64_t>(full_triangles.shape(0)));
+    return nb::make_tuple(to_numpy(std::move(lod.vertices), 3), to_numpy(std::move(lod.edges), 2),
+                          to_numpy(std::move(lod.triangles), 3));
+}
+
 nb::tuple py_level_sizes(std::array<double, 3> root, const Column<int64_t>& vsid,
                          const Column<uint8_t>& midpoint, const Offsets& offset,
                          const Column<uint8_t>& topo, const Column<int64_t>& topo_offsets) {
@@ -279,6 +294,12 @@ NB_MODULE(_gslim_core, m) {
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(), nb::arg("n_splits"),
           nb::arg("check"),
           "(vertices, canonical edges, canonical triangles) after the first n_splits splits.");
+    m.def("lod_from_full", &py_lod_from_full, nb::arg("root"), nb::arg("vsid").noconvert(),
+          nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
+          nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(), nb::arg("n_splits"),
+          nb::arg("full_edges").noconvert(), nb::arg("full_triangles").noconvert(),
+          "replay's result after n_splits splits, as the image of the complex after all of "
+          "them (rows of PSC ids in any order): the splits' labels are not read.");
     m.def("level_sizes", &py_level_sizes, nb::arg("root"), nb::arg("vsid").noconvert(),
           nb::arg("midpoint").noconvert(), nb::arg("offset").noconvert(),
           nb::arg("topo").noconvert(), nb::arg("topo_offsets").noconvert(),

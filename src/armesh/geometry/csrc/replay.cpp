@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "canonical.hpp"
+
 namespace armesh {
 
 namespace {
@@ -105,6 +107,26 @@ void Replay::star(int64_t v, Star& out) const {
     for (int32_t other : out.edge_others) star_slot_[other] = -1;
 }
 
+void Replay::prefetch_slots(int64_t v) const {
+    if (v < 0 || v >= n_vertices()) return;
+    edges_of_.prefetch_slot(v);
+    triangles_of_.prefetch_slot(v);
+    prefetch(&positions_[v]);
+}
+
+void Replay::prefetch_lists(int64_t v) const {
+    if (v < 0 || v >= n_vertices()) return;
+    edges_of_.prefetch_ids(v);
+    triangles_of_.prefetch_ids(v);
+}
+
+void Replay::prefetch_star(int64_t v) const {
+    if (v < 0 || v >= n_vertices()) return;
+    for (const int32_t* e = edges_of_.begin(v); e != edges_of_.end(v); ++e) prefetch(&edges_[*e]);
+    for (const int32_t* f = triangles_of_.begin(v); f != triangles_of_.end(v); ++f)
+        prefetch(&triangles_[*f]);
+}
+
 void Replay::add_edge(int32_t u, int32_t v) {
     const int64_t id = static_cast<int64_t>(edges_.size());
     edges_of_.push_back(u, id);  // the largest id yet: appending keeps the lists ascending
@@ -171,46 +193,6 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
             add_triangle(t, a, b);
         }
 }
-
-namespace {
-
-template <size_t W>
-void sort_row(std::array<int32_t, W>& r) {
-    if (r[0] > r[1]) std::swap(r[0], r[1]);
-    if constexpr (W == 3) {
-        if (r[1] > r[2]) std::swap(r[1], r[2]);
-        if (r[0] > r[1]) std::swap(r[0], r[1]);
-    }
-}
-
-// Rows sorted within, then in lexicographic order, repeats dropped, flat: a counting
-// sort by the first vertex, then a sort of each (short) bucket.
-template <size_t W>
-std::vector<int64_t> canonical(const std::vector<std::array<int32_t, W>>& rows,
-                               int64_t n_vertices) {
-    std::vector<int64_t> start(n_vertices + 1, 0);
-    for (auto r : rows) {
-        sort_row(r);
-        ++start[r[0] + 1];
-    }
-    for (int64_t v = 0; v < n_vertices; ++v) start[v + 1] += start[v];
-    std::vector<std::array<int32_t, W>> sorted(rows.size());
-    std::vector<int64_t> fill(start.begin(), start.end() - 1);
-    for (auto r : rows) {
-        sort_row(r);
-        sorted[fill[r[0]]++] = r;
-    }
-    for (int64_t v = 0; v < n_vertices; ++v)
-        if (start[v + 1] - start[v] > 1)
-            std::sort(sorted.begin() + start[v], sorted.begin() + start[v + 1]);
-    std::vector<int64_t> flat;
-    flat.reserve(W * sorted.size());
-    for (size_t i = 0; i < sorted.size(); ++i)
-        if (i == 0 || sorted[i] != sorted[i - 1]) flat.insert(flat.end(), sorted[i].begin(), sorted[i].end());
-    return flat;
-}
-
-}  // namespace
 
 std::vector<int64_t> Replay::canonical_edges() const { return canonical(edges_, n_vertices()); }
 

@@ -40,6 +40,12 @@ public:
     // them and touched fresh pages again at every step.
     void reserve(int64_t n_vertices, int64_t n_edges, int64_t n_triangles);
     void star(int64_t v, Star& out) const;
+    // Hints, in the order a look-ahead issues them for one vertex (several splits ahead,
+    // then nearer): where its lists are, its lists, the simplices they name. A vertex
+    // that does not exist yet is skipped; nothing changes.
+    void prefetch_slots(int64_t v) const;
+    void prefetch_lists(int64_t v) const;
+    void prefetch_star(int64_t v) const;
     // Split vertex `s` (its star already in `star`); labels are trusted here.
     void apply(int64_t s, bool midpoint, const Vec3& offset, const uint8_t* topo, const Star& star);
 

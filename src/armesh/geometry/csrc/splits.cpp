@@ -43,6 +43,10 @@ void replay_splits(const SplitView& sp, int64_t n, Replay& state, bool check,
         if (s < 0 || s >= t)
             fail("split " + std::to_string(i) + ": vsid " + std::to_string(s) +
                  " out of range (the complex has " + std::to_string(t) + " vertices)");
+        // look-ahead: each later split's misses are started a step of the chain at a time
+        if (i + 3 < n) state.prefetch_slots(sp.vsid[i + 3]);
+        if (i + 2 < n) state.prefetch_lists(sp.vsid[i + 2]);
+        if (i + 1 < n) state.prefetch_star(sp.vsid[i + 1]);
         state.star(s, star);
         const uint8_t* topo = sp.topo + sp.topo_offsets[i];
         const size_t n_topo = static_cast<size_t>(sp.topo_offsets[i + 1] - sp.topo_offsets[i]);
