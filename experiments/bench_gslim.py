@@ -77,14 +77,8 @@ def worker(method: str, name: str) -> dict:
             _cross_component_pairs(sc.vertices, labels, True)
             out["qhull"] = time.perf_counter() - t0
         if method == "ours":
-            times = []
-            for n_vertices in sorted({1, 2, sc.n_vertices // 10, sc.n_vertices // 2,
-                                      sc.n_vertices}):
-                t0 = time.perf_counter()
-                psc.lod(n_vertices=max(1, n_vertices))
-                times.append(time.perf_counter() - t0)
-            out["lod_max_ms"] = 1000 * max(times)
-            out["loaded_lod_ms"] = first_lod_of_loaded(psc)
+            out["lod_max_ms"] = slowest_lod_ms(psc, sc.n_vertices)
+            out["loaded_lod_ms"] = slowest_lod_of_loaded_ms(psc, sc.n_vertices)
             out["tokens_per_vertex"] = psc.raw_tokens_per_vertex()
     elif method == "libpsc":
         from armesh.geometry.libpsc import import_libpsc, libpsc_input
@@ -105,9 +99,18 @@ def worker(method: str, name: str) -> dict:
     return out
 
 
-def first_lod_of_loaded(psc) -> float:
-    """ms of the first `lod()` of the PSC read back from a file: nothing is remembered
-    there, so it is a full replay (encode's PSC knows its full complex)."""
+def slowest_lod_ms(psc, n_vertices) -> float:
+    times = []
+    for n in sorted({1, 2, n_vertices // 10, n_vertices // 2, n_vertices}):
+        t0 = time.perf_counter()
+        psc.lod(n_vertices=max(1, n))
+        times.append(time.perf_counter() - t0)
+    return 1000 * max(times)
+
+
+def slowest_lod_of_loaded_ms(psc, n_vertices) -> float:
+    """`slowest_lod_ms` of the PSC read back from a file (its validation's replay is what
+    it remembers)."""
     import tempfile
     from pathlib import Path
 
@@ -116,10 +119,7 @@ def first_lod_of_loaded(psc) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.psc.jsonl"
         psc.save(path)
-        loaded = PSC.load(path)
-        t0 = time.perf_counter()
-        loaded.lod()
-        return 1000 * (time.perf_counter() - t0)
+        return slowest_lod_ms(PSC.load(path), n_vertices)
 
 
 def measure(method, name, timeout=600):
@@ -147,7 +147,7 @@ def ratio(a: dict, b: dict):
 def mesh_table(names) -> list[str]:
     lines = [
         "| mesh | vertices | components | ours s | splits/s | Qhull s | lod max ms "
-        "| loaded lod ms | peak MB "
+        "| loaded lod max ms | peak MB "
         "| Python reference s | libpsc s | QSlim 1% s | ours / QSlim | Python / ours "
         "| libpsc / ours |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -206,7 +206,8 @@ def main():
         f"capped at {LIBPSC_CAP} s; QSlim = fast-simplification to 1% of the vertices. "
         "lod max ms = the slowest `PSC.lod(n)` for n in 1, 2, 10%, 50%, 100% of encode's "
         "PSC (which remembers its full complex: a level is its image); loaded lod ms = the "
-        "first `lod()` of that PSC read back from a file (a full replay, remembered after). "
+        "same for that PSC read back from a file (it remembers what its validation "
+        "replayed). "
         "Peak = the process's max RSS.",
         "",
         *mesh_table(args.meshes),

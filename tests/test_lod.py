@@ -53,9 +53,15 @@ def test_mixed_dimensions_and_components(mixed_complex):
     check_every_level(encode(mixed_complex))
 
 
-def test_loaded_psc_remembers_after_its_first_full_replay(tmp_path, mixed_complex):
+def test_loaded_psc_remembers_what_its_validation_replayed(tmp_path, mixed_complex):
     encode(mixed_complex).save(tmp_path / "m.psc.jsonl")
-    psc = PSC.load(tmp_path / "m.psc.jsonl")
+    check_every_level(PSC.load(tmp_path / "m.psc.jsonl"))
+
+
+def test_unvalidated_psc_remembers_after_its_first_full_lod(mixed_complex):
+    a = encode(mixed_complex).split_arrays()
+    psc = PSC(encode(mixed_complex).root, SplitList(SplitArrays(
+        a.vsid.copy(), a.midpoint.copy(), a.offset.copy(), a.topo.copy(), a.topo_offsets.copy())))
     assert psc.split_arrays().full_complex() is None
     psc.lod(n_vertices=3)  # a partial replay proves nothing about the rest
     assert psc.split_arrays().full_complex() is None

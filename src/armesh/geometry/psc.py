@@ -477,9 +477,10 @@ class PSC:
             self.replay()
             return
         try:
-            native.replay(*arrays.native_args(self.root), len(arrays), True)
+            _, edges, triangles = native.replay(*arrays.native_args(self.root), len(arrays), True)
         except ValueError as exc:
             raise PSCError(str(exc)) from None
+        arrays.remember_full_complex(edges, triangles)  # what a full replay leaves: keep it
 
 
 def _parse_split(record, where: str) -> Split:
