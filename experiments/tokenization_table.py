@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.data.datamodule import decoded_records
+from armesh.data.datamodule import TokenShards, decoded_records, pack_rows
 from armesh.data.sources import procedural
 from armesh.eval.metrics import content_seed, mmd_cov_1nna
 from armesh.eval.novelty import novelty
@@ -107,22 +107,44 @@ def training_shapes(info):
     return [s.complex for s in decoded_records(info.cache_dir, "train", originals=True)]
 
 
-def wall_time(job: Path) -> str:
-    """From the first to the last timestamp of the job's log (one session's run)."""
-    stamps = re.findall(r"^\[(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d)", (job / "train.log").read_text()
-                        if (job / "train.log").exists() else "", flags=re.M)
-    if len(stamps) < 2:
-        return "-"
-    seconds = (datetime.fromisoformat(stamps[-1]) - datetime.fromisoformat(stamps[0])).seconds
-    return f"{seconds // 60} min {seconds % 60} s"
+def log_span(job: Path) -> int:
+    """Seconds one folder's leg of a job ran: from the first timestamp of its log to the
+    newest file it wrote (samples, checkpoints, metrics: a cut-off leg counts too)."""
+    log = job / "train.log"
+    stamps = re.findall(r"^\[(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d)",
+                        log.read_text() if log.exists() else "", flags=re.M)
+    if not stamps:
+        return 0
+    newest = max(p.stat().st_mtime for p in job.rglob("*") if p.is_file())
+    return max(0, int(newest - datetime.fromisoformat(stamps[0]).timestamp()))
 
 
-def evaluate_job(job, references, heldout_clouds, points, out):
+def wall_time(legs) -> str:
+    """The job's wall time: every session's leg (one date folder each) added up."""
+    seconds = sum(log_span(job) for job in legs)
+    return f"{seconds // 60} min {seconds % 60} s" if seconds else "-"
+
+
+def real_tokens_per_step(job: Path, info) -> float:
+    """Mean predicted (not padding) tokens per training step: one epoch of the job's train
+    split packed as training packs it (whole sequences, greedy, its context and rows)."""
+    from omegaconf import OmegaConf
+
+    data = OmegaConf.load(job / ".hydra" / "config.yaml").data
+    shards = TokenShards(info.cache_dir, "train", shuffle=True, seed=0)
+    counts = [int((batch["targets"] != -100).sum())
+              for batch in pack_rows(shards, int(data.context), int(data.rows_per_batch))]
+    return float(np.mean(counts)) if counts else 0.0
+
+
+def evaluate_job(legs, references, heldout_clouds, points, out):
+    """One tokenizer's row; `legs`: its folder in every sweep, the newest last (its samples)."""
+    job = legs[-1]
     info, samples = load_samples(job)
     kind = info.tokenizer_kind
     full = [s.lod(1.0) for s in samples]
     frames = [normalization(c) for c in full]
-    row = {"tokenizer": kind, "n_samples": len(samples), "wall_time": wall_time(job),
+    row = {"tokenizer": kind, "n_samples": len(samples), "wall_time": wall_time(legs),
            "stops": {k: sum(s.stop == k for s in samples) for k in ("eos", "budget")}}
     images = []
     for fraction in FRACTIONS:
@@ -141,6 +163,7 @@ def evaluate_job(job, references, heldout_clouds, points, out):
     tokens = np.array([len(s.ids) for s in samples], dtype=float)
     elements = np.array([s.psc.n_vertices if s.psc is not None else c.n_triangles
                          for s, c in zip(samples, full)], dtype=float)
+    row["real_tokens_per_step"] = real_tokens_per_step(job, info)
     row["tokens_per_shape"] = float(tokens.mean())
     row["tokens_per_element"] = float((tokens / np.maximum(elements, 1)).mean())
     row["element"] = "vertex" if kind == "psc" else "triangle"
@@ -153,15 +176,17 @@ def evaluate_job(job, references, heldout_clouds, points, out):
 
 def table_lines(rows) -> list[str]:
     head = ("| Method | COV 10% | 20% | 50% | 100% | MMD 10% | 20% | 50% | 100% | "
-            "1-NNA 10% | 20% | 50% | 100% | #Token per shape | per elem. | near % | copies % |")
-    lines = [head, "|" + "---|" * 17]
+            "1-NNA 10% | 20% | 50% | 100% | #Token per shape | per elem. | near % | copies % | "
+            "tokens / step | wall time |")
+    lines = [head, "|" + "---|" * 19]
     for r in rows:
         name = r["tokenizer"] + ("" if r["ranked"] else " (under-trained, not ranked)")
         cells = [f"{r[f'{m}_{p}']:.1f}" if m != "mmd" else f"{r[f'{m}_{p}']:.2f}"
                  for m in ("cov", "mmd", "1nna") for p in (10, 20, 50, 100)]
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {r['tokens_per_shape']:.0f} | "
                      f"{r['tokens_per_element']:.2f} / {r['element']} | {r['near_pct']:.0f} | "
-                     f"{r['copies_pct']:.0f} |")
+                     f"{r['copies_pct']:.0f} | {r['real_tokens_per_step']:.0f} | "
+                     f"{r['wall_time']} |")
     return lines
 
 
@@ -184,8 +209,15 @@ def main(argv=None):
     parser.add_argument("--reference-seed", type=int, default=100_000)
     parser.add_argument("--points", type=int, default=2048)
     args = parser.parse_args(argv)
-    jobs = {job.name: job for sweep in args.sweeps for job in sorted(sweep.iterdir())
-            if list((job / "samples").glob("sample_*.ids.json"))}
+    legs = {}
+    for sweep in args.sweeps:
+        for job in sorted(p for p in sweep.iterdir() if p.is_dir()):
+            legs.setdefault(job.name, []).append(job)
+    jobs = {}
+    for name, found in legs.items():
+        with_samples = [j for j in found if list((j / "samples").glob("sample_*.ids.json"))]
+        if with_samples:  # the newest folder with samples holds the final ones
+            jobs[name] = [j for j in found if j != with_samples[-1]] + [with_samples[-1]]
     if not jobs:
         sys.exit(f"{' '.join(map(str, args.sweeps))}: no job with samples (sample_*.ids.json)")
     args.output.mkdir(parents=True, exist_ok=True)
