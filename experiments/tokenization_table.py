@@ -174,6 +174,24 @@ def evaluate_job(legs, references, heldout_clouds, points, out):
     return row
 
 
+def cached_row(legs, settings: dict, out: Path, evaluate) -> dict:
+    """A job's row, evaluated again only when its samples or the settings changed: a
+    sweep's jobs finish hours apart, and each evaluation takes minutes."""
+    samples = sorted((legs[-1] / "samples").glob("sample_*.ids.json"))
+    key = {"legs": [str(j.resolve()) for j in legs], "settings": settings,
+           "samples": [[p.name, p.stat().st_mtime_ns] for p in samples]}
+    path = out / "rows" / f"{legs[-1].name}.json"
+    if path.exists():
+        cached = json.loads(path.read_text())
+        if cached.get("key") == key and (out / f"sheet_{cached['row']['tokenizer']}.png").exists():
+            print(f"{legs[-1]}: unchanged, row reused", flush=True)
+            return cached["row"]
+    row = evaluate(legs)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"key": key, "row": row}, indent=1))
+    return row
+
+
 def table_lines(rows) -> list[str]:
     head = ("| Method | COV 10% | 20% | 50% | 100% | MMD 10% | 20% | 50% | 100% | "
             "1-NNA 10% | 20% | 50% | 100% | #Token per shape | per elem. | near % | copies % | "
@@ -224,7 +242,11 @@ def main(argv=None):
     references = held_out(args.n_reference, args.reference_seed)
     ref_clouds = clouds_in_own_frames(references, args.points, seed=1)
     heldout_by_content = clouds_in_own_frames(references, args.points, None)
-    rows = [evaluate_job(jobs[k], ref_clouds, heldout_by_content, args.points, args.output)
+    settings = {"n_reference": args.n_reference, "reference_seed": args.reference_seed,
+                "points": args.points}
+    rows = [cached_row(jobs[k], settings, args.output,
+                       lambda legs: evaluate_job(legs, ref_clouds, heldout_by_content,
+                                                 args.points, args.output))
             for k in ORDER if k in jobs]
     (args.output / "table.json").write_text(json.dumps(rows, indent=1))
     lines = table_lines(rows)

@@ -318,6 +318,11 @@ def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):
             if line.startswith(("| psc", "| face_order", "| bpt"))]
     assert len(rows) == 3
     assert all((report / f"sheet_{kind}.png").exists() for kind in ("psc", "face_order", "bpt"))
+    table = (report / "table.md").read_text()
+    again = subprocess.run(proc.args, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert again.stdout.count("unchanged, row reused") == 3  # a finished job is not redone
+    assert (report / "table.md").read_text() == table
 
 
 def test_resume_refuses_a_checkpoint_of_another_tokenizer(tmp_path, data_paths):
