@@ -59,8 +59,9 @@ def test_loaded_psc_remembers_what_its_validation_replayed(tmp_path, mixed_compl
 
 
 def test_unvalidated_psc_remembers_after_its_first_full_lod(mixed_complex):
-    a = encode(mixed_complex).split_arrays()
-    psc = PSC(encode(mixed_complex).root, SplitList(SplitArrays(
+    encoded = encode(mixed_complex)
+    a = encoded.split_arrays()
+    psc = PSC(encoded.root, SplitList(SplitArrays(
         a.vsid.copy(), a.midpoint.copy(), a.offset.copy(), a.topo.copy(), a.topo_offsets.copy())))
     assert psc.split_arrays().full_complex() is None
     psc.lod(n_vertices=3)  # a partial replay proves nothing about the rest

@@ -380,20 +380,20 @@ class PSC:
         native, arrays = core.native(), self.split_arrays()
         if native is None or arrays is None:
             return self.replay(n_splits).to_complex()
+        # the remembered complex came from a checked replay or from the encode that made
+        # these splits, so mapping it needs no label checks
         full = arrays.full_complex()
         try:
             if full is not None and n_splits * ROWS_PER_SPLIT > len(full[0]) + len(full[1]):
                 vertices, edges, triangles = native.lod_from_full(
                     *arrays.native_args(self.root), n_splits, *full)
-                if n_splits == len(arrays):  # canonical rows map faster than encode's
-                    arrays.remember_full_complex(edges, triangles)
             else:
                 vertices, edges, triangles = native.replay(*arrays.native_args(self.root),
                                                            n_splits, True)
-                if n_splits == len(arrays):  # every split checked: later levels map it
-                    arrays.remember_full_complex(edges, triangles)
         except ValueError as exc:
             raise PSCError(str(exc)) from None
+        if n_splits == len(arrays):  # checked, and canonical rows map faster than encode's
+            arrays.remember_full_complex(edges, triangles)
         return SimplicialComplex(vertices, edges, triangles)  # canonical from the core
 
     def split_arrays(self) -> SplitArrays | None:
