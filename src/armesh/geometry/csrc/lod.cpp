@@ -9,19 +9,15 @@ namespace armesh {
 
 namespace {
 
-// The same arithmetic as Replay::apply, so the positions agree bit for bit.
-std::vector<double> positions_after(const SplitView& sp, int64_t n) {
-    std::vector<double> p(3 * static_cast<size_t>(n + 1));
-    for (int k = 0; k < 3; ++k) p[k] = sp.root[k];
+std::vector<Vec3> positions_after(const SplitView& sp, int64_t n) {
+    std::vector<Vec3> p(static_cast<size_t>(n + 1));
+    p[0] = sp.root;
     for (int64_t i = 0; i < n; ++i) {
-        const int64_t s = sp.vsid[i];
         const double* d = sp.offset + 3 * i;
-        double* ps = &p[3 * s];
-        double* pt = &p[3 * (i + 1)];
-        const Vec3 old{ps[0], ps[1], ps[2]};
-        for (int k = 0; k < 3; ++k) pt[k] = old[k] + d[k];
-        if (sp.midpoint[i])
-            for (int k = 0; k < 3; ++k) ps[k] = old[k] - d[k];
+        const auto [kept, moved] = split_positions(p[sp.vsid[i]], {d[0], d[1], d[2]},
+                                                   sp.midpoint[i] != 0);
+        p[sp.vsid[i]] = kept;
+        p[i + 1] = moved;
     }
     return p;
 }

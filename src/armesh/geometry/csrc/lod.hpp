@@ -13,7 +13,7 @@
 namespace armesh {
 
 struct LevelOfDetail {
-    std::vector<double> vertices;              // 3 per vertex, as a replay computes them
+    std::vector<Vec3> vertices;                // as a replay computes them
     std::vector<int64_t> edges, triangles;     // canonical rows, flat
 };
 

@@ -177,10 +177,7 @@ nb::tuple py_replay(std::array<double, 3> root, const Column<int64_t>& vsid,
     require(0 <= n_splits && n_splits <= sp.n_splits, "n_splits out of range");
     Replay state(sp.root);
     replay_splits(sp, n_splits, state, check);
-    std::vector<double> vertices;
-    vertices.reserve(3 * state.positions().size());
-    for (const Vec3& p : state.positions()) vertices.insert(vertices.end(), p.begin(), p.end());
-    return nb::make_tuple(to_numpy(std::move(vertices), 3), to_numpy(state.canonical_edges(), 2),
+    return nb::make_tuple(rows_to_numpy(state.positions()), to_numpy(state.canonical_edges(), 2),
                           to_numpy(state.canonical_triangles(), 3));
 }
 
@@ -194,7 +191,7 @@ nb::tuple py_lod_from_full(std::array<double, 3> root, const Column<int64_t>& vs
                                       static_cast<int64_t>(full_edges.shape(0)),
                                       full_triangles.data(),
                                       static_cast<int64_t>(full_triangles.shape(0)));
-    return nb::make_tuple(to_numpy(std::move(lod.vertices), 3), to_numpy(std::move(lod.edges), 2),
+    return nb::make_tuple(rows_to_numpy(lod.vertices), to_numpy(std::move(lod.edges), 2),
                           to_numpy(std::move(lod.triangles), 3));
 }
 

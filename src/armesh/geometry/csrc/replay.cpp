@@ -151,9 +151,9 @@ void Replay::apply(int64_t s, bool midpoint, const Vec3& d, const uint8_t* topo,
         fail("the complex is too large for the core (over 2^31 vertices)");
     const int32_t t = static_cast<int32_t>(n_vertices()), s32 = static_cast<int32_t>(s);
     const size_t n_e = star.edge_ids.size(), n_t = star.triangle_ids.size();
-    const Vec3 ps = positions_[s];
-    positions_.push_back({ps[0] + d[0], ps[1] + d[1], ps[2] + d[2]});
-    if (midpoint) positions_[s] = {ps[0] - d[0], ps[1] - d[1], ps[2] - d[2]};
+    const auto [kept, moved] = split_positions(positions_[s], d, midpoint);
+    positions_[s] = kept;
+    positions_.push_back(moved);
     star_slot_.push_back(-1);
     // room for the whole star, so t's lists rarely move
     edges_of_.add_list(static_cast<uint32_t>(std::min<size_t>(n_e + 2, 1u << 20)));

@@ -31,6 +31,15 @@ struct Star {
 bool labels_fit(const uint8_t* topo, size_t n_topo, const Star& star);
 std::string check_labels(const uint8_t* topo, size_t n_topo, const Star& star);
 
+// Where a split puts its two vertices: the new one at p + d, the split one at p - d
+// (midpoint split) or where it was. Replay::apply and lod_from_full both call this, so
+// their positions round alike (they are compared bit for bit).
+inline std::array<Vec3, 2> split_positions(const Vec3& p, const Vec3& d, bool midpoint) {
+    const Vec3 moved{p[0] + d[0], p[1] + d[1], p[2] + d[2]};
+    const Vec3 kept = midpoint ? Vec3{p[0] - d[0], p[1] - d[1], p[2] - d[2]} : p;
+    return {kept, moved};
+}
+
 class Replay {
 public:
     explicit Replay(const Vec3& root);
