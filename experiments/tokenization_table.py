@@ -192,6 +192,19 @@ def cached_row(legs, settings: dict, out: Path, evaluate) -> dict:
     return row
 
 
+def kept_row(kind: str, settings: dict, out: Path) -> dict | None:
+    """The row an earlier evaluation stored for `kind`, if it was measured with the same
+    settings (references, points) as this one: only then do the rows compare."""
+    path = out / "rows" / f"{kind}.json"
+    if not path.exists():
+        return None
+    cached = json.loads(path.read_text())
+    if cached["key"]["settings"] != settings:
+        sys.exit(f"{path}: measured with {cached['key']['settings']}, not {settings}")
+    print(f"{kind}: no job in the sweeps given, row kept from {path}", flush=True)
+    return cached["row"]
+
+
 def table_lines(rows) -> list[str]:
     head = ("| Method | COV 10% | 20% | 50% | 100% | MMD 10% | 20% | 50% | 100% | "
             "1-NNA 10% | 20% | 50% | 100% | #Token per shape | per elem. | near % | copies % | "
@@ -226,6 +239,9 @@ def main(argv=None):
     parser.add_argument("--n-reference", type=int, default=64)
     parser.add_argument("--reference-seed", type=int, default=100_000)
     parser.add_argument("--points", type=int, default=2048)
+    parser.add_argument("--keep-rows", action="store_true",
+                        help="a tokenizer with no job in the sweeps given keeps its row from "
+                             "OUTPUT/rows/ (its run folder is gone, e.g. another machine's)")
     args = parser.parse_args(argv)
     legs = {}
     for sweep in args.sweeps:
@@ -236,7 +252,7 @@ def main(argv=None):
         with_samples = [j for j in found if list((j / "samples").glob("sample_*.ids.json"))]
         if with_samples:  # the newest folder with samples holds the final ones
             jobs[name] = [j for j in found if j != with_samples[-1]] + [with_samples[-1]]
-    if not jobs:
+    if not jobs and not args.keep_rows:
         sys.exit(f"{' '.join(map(str, args.sweeps))}: no job with samples (sample_*.ids.json)")
     args.output.mkdir(parents=True, exist_ok=True)
     references = held_out(args.n_reference, args.reference_seed)
@@ -244,10 +260,15 @@ def main(argv=None):
     heldout_by_content = clouds_in_own_frames(references, args.points, None)
     settings = {"n_reference": args.n_reference, "reference_seed": args.reference_seed,
                 "points": args.points}
-    rows = [cached_row(jobs[k], settings, args.output,
-                       lambda legs: evaluate_job(legs, ref_clouds, heldout_by_content,
-                                                 args.points, args.output))
-            for k in ORDER if k in jobs]
+    rows = []
+    for kind in ORDER:
+        if kind in jobs:
+            rows.append(cached_row(jobs[kind], settings, args.output,
+                                   lambda legs: evaluate_job(legs, ref_clouds,
+                                                             heldout_by_content,
+                                                             args.points, args.output)))
+        elif args.keep_rows and (kept := kept_row(kind, settings, args.output)):
+            rows.append(kept)
     (args.output / "table.json").write_text(json.dumps(rows, indent=1))
     lines = table_lines(rows)
     (args.output / "table.md").write_text("\n".join(lines + [""] + paper_lines()) + "\n")

@@ -3,6 +3,7 @@ missing or wrong path stops with one line."""
 
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -133,6 +134,29 @@ def test_gpu_check_script_dry_run():
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "| sdpa_mask |" in proc.stdout and "| eager |" in proc.stdout
+
+
+@pytest.mark.parametrize("native, accelerator, expected", [
+    (False, "cpu", "32-true"), (True, "cpu", "bf16-mixed"), (False, "gpu", "bf16-mixed")])
+def test_bf16_on_a_cpu_without_bf16_instructions_trains_in_fp32(native, accelerator, expected,
+                                                               tmp_path, data_paths,
+                                                               monkeypatch, capsys):
+    import armesh.train as entry
+
+    monkeypatch.setattr(entry, "cpu_has_native_bf16", lambda: native)
+    cfg = compose_tiny("tokenization_table", tmp_path, data_paths)
+    assert cfg.trainer.precision == "bf16-mixed"
+    with open_dict(cfg):
+        cfg.trainer.accelerator = accelerator
+    entry.fit_precision_to_cpu(cfg)
+    assert cfg.trainer.precision == expected
+    assert ("-> 32-true" in capsys.readouterr().out) == (expected == "32-true")
+
+
+def test_cpu_bf16_probe_answers_on_this_torch():
+    from armesh.train import cpu_has_native_bf16
+
+    assert cpu_has_native_bf16() in (True, False)  # the torch.cpu probes it relies on exist
 
 
 def test_wandb_logger_runs_offline(tmp_path, data_paths, monkeypatch):
@@ -322,6 +346,13 @@ def test_tokenization_table_sweep_resumes_job_by_job_and_reports(tmp_path):
     again = subprocess.run(proc.args, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr[-2000:]
     assert again.stdout.count("unchanged, row reused") == 3  # a finished job is not redone
+    assert (report / "table.md").read_text() == table
+    for sweep in sweeps:  # psc's run folders lost (a new machine): its stored row stays
+        shutil.rmtree(sweep / "psc")
+    kept = subprocess.run([*proc.args, "--keep-rows"], capture_output=True, text=True,
+                          timeout=600)
+    assert kept.returncode == 0, kept.stderr[-2000:]
+    assert "psc: no job in the sweeps given, row kept" in kept.stdout
     assert (report / "table.md").read_text() == table
 
 

@@ -14,7 +14,7 @@ from importlib.resources import files
 from pathlib import Path
 
 __all__ = ["CONF_DIR", "compose", "build_datamodule", "check_data_path", "check_pretrained",
-           "checkpoint_info", "train", "main"]
+           "checkpoint_info", "cpu_has_native_bf16", "fit_precision_to_cpu", "train", "main"]
 
 CONF_DIR = str(files("armesh.conf"))
 
@@ -173,10 +173,38 @@ def check_same_tokenizer(ckpt, meta) -> None:
                               "resume with the data settings it was trained on")
 
 
+def cpu_has_native_bf16() -> bool:
+    """True on CPUs with bf16 matrix instructions (AVX512-BF16 or AMX). Elsewhere
+    (AVX2-only x86, e.g. many AMD EPYCs) PyTorch emulates bf16 matmuls: measured 57x
+    slower than fp32 on a 2-core AVX2 EPYC (2048x256 @ 256x1024: 1.15 s against 0.020 s)."""
+    import torch
+
+    # torch.cpu names these with an underscore but documents no public equivalent
+    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+
+
+def fit_precision_to_cpu(cfg) -> None:
+    """A CPU run asked for bf16 on a CPU without bf16 instructions trains in fp32 instead
+    (the same losses, measured on an AMX CPU; bf16 would be tens of times slower), and
+    says so: an experiment config keeps one precision for machines of both kinds."""
+    trainer = cfg.trainer
+    if trainer.get("accelerator") != "cpu" or not str(trainer.get("precision")).startswith("bf16"):
+        return
+    if cpu_has_native_bf16():
+        return
+    from omegaconf import open_dict
+
+    print(f"armesh.train: this CPU has no bf16 instructions (AVX512-BF16/AMX): "
+          f"precision {trainer.precision} -> 32-true", flush=True)
+    with open_dict(cfg):
+        cfg.trainer.precision = "32-true"
+
+
 def train(cfg):
     import hydra
     import lightning as L
 
+    fit_precision_to_cpu(cfg)
     datamodule = build_datamodule(cfg)
     check_pretrained(cfg)  # before the preprocessing, which can take hours
     L.seed_everything(cfg.seed, workers=True)
