@@ -224,7 +224,8 @@ def test_fid_kid_math_matches_torchmetrics():
     kid.update(torch.from_numpy(a), real=False)
     k_mean, _ = kid.compute()
     mine, std = kid_from_features(fa, fb, subsets=3, subset_size=40)
-    assert mine == pytest.approx(float(k_mean), rel=1e-6) and std == pytest.approx(0, abs=1e-12)
+    # every subset is the same set: the spread is rounding only (its size varies by CPU)
+    assert mine == pytest.approx(float(k_mean), rel=1e-6) and std <= 1e-12 * abs(mine)
     assert fid_from_features(fa, fa) == pytest.approx(0, abs=1e-6)
 
 

@@ -174,13 +174,31 @@ def check_same_tokenizer(ckpt, meta) -> None:
 
 
 def cpu_has_native_bf16() -> bool:
-    """True on CPUs with bf16 matrix instructions (AVX512-BF16 or AMX). Elsewhere
-    (AVX2-only x86, e.g. many AMD EPYCs) PyTorch emulates bf16 matmuls: measured 57x
-    slower than fp32 on a 2-core AVX2 EPYC (2048x256 @ 256x1024: 1.15 s against 0.020 s)."""
+    """True where a bf16 matmul on this CPU is at most twice as slow as an fp32 one: CPUs
+    with AVX512-BF16 or AMX. Elsewhere (AVX2-only x86, e.g. many AMD EPYCs) PyTorch
+    emulates bf16: measured 57x slower than fp32 on a 2-core AVX2 EPYC (2048x256 @
+    256x1024: 1.15 s against 0.020 s). Timed, not read from CPU flags: torch has no public
+    query, and the timing is what the choice is about (about 0.1 s where emulated)."""
+    import time
+
     import torch
 
-    # torch.cpu names these with an underscore but documents no public equivalent
-    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    def best_time(dtype) -> float:
+        a = torch.ones(256, 256, dtype=dtype)
+        a @ a  # the first call sets up the kernel
+        times = []
+        for _ in range(5):  # the fastest of five: other processes only ever add time
+            start = time.perf_counter()
+            a @ a
+            times.append(time.perf_counter() - start)
+        return min(times)
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one thread: no waiting on a descheduled sibling thread
+    try:
+        return best_time(torch.bfloat16) <= 2 * best_time(torch.float32)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def fit_precision_to_cpu(cfg) -> None:
@@ -194,8 +212,8 @@ def fit_precision_to_cpu(cfg) -> None:
         return
     from omegaconf import open_dict
 
-    print(f"armesh.train: this CPU has no bf16 instructions (AVX512-BF16/AMX): "
-          f"precision {trainer.precision} -> 32-true", flush=True)
+    print(f"armesh.train: bf16 is emulated on this CPU (no AVX512-BF16/AMX; a bf16 matmul "
+          f"is over 2x slower than fp32): precision {trainer.precision} -> 32-true", flush=True)
     with open_dict(cfg):
         cfg.trainer.precision = "32-true"
 
