@@ -174,18 +174,28 @@ def evaluate_job(legs, references, heldout_clouds, points, out):
     return row
 
 
+def row_path(out: Path, job_name: str) -> Path:
+    """Where a job's evaluated row is stored: one file per job (tokenizer) name."""
+    return out / "rows" / f"{job_name}.json"
+
+
+def stored_row(path: Path) -> dict | None:
+    """The stored {"key", "row"} record at `path`, or None."""
+    return json.loads(path.read_text()) if path.exists() else None
+
+
 def cached_row(legs, settings: dict, out: Path, evaluate) -> dict:
     """A job's row, evaluated again only when its samples or the settings changed: a
     sweep's jobs finish hours apart, and each evaluation takes minutes."""
     samples = sorted((legs[-1] / "samples").glob("sample_*.ids.json"))
     key = {"legs": [str(j.resolve()) for j in legs], "settings": settings,
            "samples": [[p.name, p.stat().st_mtime_ns] for p in samples]}
-    path = out / "rows" / f"{legs[-1].name}.json"
-    if path.exists():
-        cached = json.loads(path.read_text())
-        if cached.get("key") == key and (out / f"sheet_{cached['row']['tokenizer']}.png").exists():
-            print(f"{legs[-1]}: unchanged, row reused", flush=True)
-            return cached["row"]
+    path = row_path(out, legs[-1].name)
+    cached = stored_row(path)
+    if cached and cached.get("key") == key and \
+            (out / f"sheet_{cached['row']['tokenizer']}.png").exists():
+        print(f"{legs[-1]}: unchanged, row reused", flush=True)
+        return cached["row"]
     row = evaluate(legs)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"key": key, "row": row}, indent=1))
@@ -195,10 +205,10 @@ def cached_row(legs, settings: dict, out: Path, evaluate) -> dict:
 def kept_row(kind: str, settings: dict, out: Path) -> dict | None:
     """The row an earlier evaluation stored for `kind`, if it was measured with the same
     settings (references, points) as this one: only then do the rows compare."""
-    path = out / "rows" / f"{kind}.json"
-    if not path.exists():
+    path = row_path(out, kind)
+    cached = stored_row(path)
+    if cached is None:
         return None
-    cached = json.loads(path.read_text())
     if cached["key"]["settings"] != settings:
         sys.exit(f"{path}: measured with {cached['key']['settings']}, not {settings}")
     print(f"{kind}: no job in the sweeps given, row kept from {path}", flush=True)

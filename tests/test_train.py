@@ -156,7 +156,7 @@ def test_bf16_on_a_cpu_without_bf16_instructions_trains_in_fp32(native, accelera
 def test_cpu_bf16_probe_answers_on_this_torch():
     from armesh.train import cpu_has_native_bf16
 
-    assert cpu_has_native_bf16() in (True, False)  # the torch.cpu probes it relies on exist
+    assert cpu_has_native_bf16() in (True, False)  # both dtypes' matmuls run and are timed
 
 
 def test_wandb_logger_runs_offline(tmp_path, data_paths, monkeypatch):
