@@ -23,6 +23,7 @@ import torch.nn.functional as F
 
 from armesh.data.datamodule import TokenShards
 from armesh.model.checkpoint import load_checkpoint
+from armesh.tokens.state import id_states
 from armesh.tokens.layout import BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, VLABEL0
 
 KINDS = ("vsid", "offset_high", "offset_low", "vertex_label", "triangle_label", "edge_label",
@@ -76,10 +77,12 @@ def wrong_category(ids, tokenizer, n_categories):
 
 
 @torch.no_grad()
-def token_nll(model, ids) -> np.ndarray:
+def token_nll(model, ids, tokenizer) -> np.ndarray:
     """NLL of ids[1:] given the prefix, one forward pass."""
     x = torch.tensor([ids[:-1]])
-    logits = model(x)[0].float()
+    state = (torch.from_numpy(id_states(tokenizer, ids)[None, :-1])
+             if model.cfg.grammar_state else None)
+    logits = model(x, state=state)[0].float()
     return F.cross_entropy(logits, torch.tensor(ids[1:]), reduction="none").numpy()
 
 
@@ -88,7 +91,7 @@ def summarize(model, tokenizer, sequences) -> dict:
     per_token, per_vertex = [], []
     for ids in sequences:
         ids = [int(t) for t in ids]
-        nll = token_nll(model, ids)
+        nll = token_nll(model, ids, tokenizer)
         kinds, n_vertices = id_kinds(ids, tokenizer)
         kinds = kinds[1:]
         for value, kind in zip(nll, kinds):

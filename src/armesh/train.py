@@ -103,7 +103,8 @@ def build_datamodule(cfg):
     import hydra
 
     check_data_path(cfg)
-    return hydra.utils.instantiate(cfg.data, cache_root=cfg.paths.cache, seed=cfg.seed)
+    return hydra.utils.instantiate(cfg.data, cache_root=cfg.paths.cache, seed=cfg.seed,
+                                   grammar_state=bool(cfg.model.get("grammar_state", False)))
 
 
 def checkpoint_info(cfg, datamodule):

@@ -26,9 +26,10 @@ except ImportError:  # the data code itself does not need Lightning
 from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, ShardError, cache_dir,
                                     preprocess, read_meta, verify_shards)
 from armesh.data.sources import DataError
+from armesh.tokens.state import N_STATE, id_states
 
 __all__ = ["TokenShards", "pack_rows", "decoded_records", "decoded_shapes", "cache_tokenizer",
-           "sequence_decoder", "ARMeshDataModule"]
+           "sequence_decoder", "grammar_states_of", "ARMeshDataModule"]
 
 IGNORE = -100
 
@@ -137,24 +138,43 @@ def sequence_decoder(directory):
     return lambda ids: decode_tokens(tokenizer.decode(ids), n_categories).lod()
 
 
+def grammar_states_of(directory):
+    """ids -> (len(ids), N_STATE) grammar states for a PSC cache's sequences."""
+    from functools import partial
+
+    from armesh.tokens.bpe import BPETokenizer
+
+    tokenizer = cache_tokenizer(directory)
+    if not isinstance(tokenizer, BPETokenizer):
+        raise DataError(f"{directory}: model.grammar_state needs a psc cache (this one "
+                        f"holds {read_meta(directory).get('tokenizer')} sequences)")
+    return partial(id_states, tokenizer)
+
+
 def decoded_shapes(directory, split="val", limit: int | None = None) -> list:
     """The complexes a cache's sequences decode to (references for the metrics)."""
     return [shape.complex for shape in decoded_records(directory, split, limit)]
 
 
-def pack_rows(sequences, context: int, rows: int):
+def pack_rows(sequences, context: int, rows: int, states_of=None):
     """Greedy packing of whole sequences into `rows` x `context` token batches.
 
     Yields dicts of LongTensors: idx (input), targets (next token, -100 where none),
-    doc_ids (document per position, -1 on padding)."""
+    doc_ids (document per position, -1 on padding) and, with `states_of` (ids ->
+    (len(ids), N_STATE) grammar states, `armesh.tokens.state.id_states`), state
+    (rows, context, N_STATE): the state after each input token, zeros on padding."""
     idx = np.zeros((rows, context), dtype=np.int64)
     tgt = np.full((rows, context), IGNORE, dtype=np.int64)
     doc = np.full((rows, context), -1, dtype=np.int64)
+    state = np.zeros((rows, context, N_STATE), dtype=np.int64) if states_of else None
     row, col, n_docs = 0, 0, 0
 
     def batch():
-        return {"idx": torch.from_numpy(idx.copy()), "targets": torch.from_numpy(tgt.copy()),
-                "doc_ids": torch.from_numpy(doc.copy())}
+        out = {"idx": torch.from_numpy(idx.copy()), "targets": torch.from_numpy(tgt.copy()),
+               "doc_ids": torch.from_numpy(doc.copy())}
+        if state is not None:
+            out["state"] = torch.from_numpy(state.copy())
+        return out
 
     for seq in sequences:
         n = len(seq) - 1  # a sequence of n + 1 tokens gives n predictions
@@ -168,10 +188,14 @@ def pack_rows(sequences, context: int, rows: int):
             if row == rows:
                 yield batch()
                 idx[:], tgt[:], doc[:] = 0, IGNORE, -1
+                if state is not None:
+                    state[:] = 0
                 row = 0
         idx[row, col:col + n] = seq[:-1]
         tgt[row, col:col + n] = seq[1:]
         doc[row, col:col + n] = n_docs
+        if state is not None:
+            state[row, col:col + n] = states_of(seq)[:-1]
         n_docs += 1
         col += n
     if col > 0 or row > 0:
@@ -179,11 +203,12 @@ def pack_rows(sequences, context: int, rows: int):
 
 
 class _Packed(IterableDataset):
-    def __init__(self, shards: TokenShards, context: int, rows: int):
+    def __init__(self, shards: TokenShards, context: int, rows: int, states_of=None):
         self.shards, self.context, self.rows = shards, context, rows
+        self.states_of = states_of
 
     def __iter__(self):
-        yield from pack_rows(self.shards, self.context, self.rows)
+        yield from pack_rows(self.shards, self.context, self.rows, self.states_of)
 
 
 _Base = L.LightningDataModule if L is not None else object
@@ -201,15 +226,18 @@ class ARMeshDataModule(_Base):
 
     def __init__(self, source: dict, categories=("chair", "table", "bench", "lamp"),
                  filter_categories=None, context=4096, rows_per_batch=4, num_workers=0,
-                 preprocess_workers=1, cache_root="data/cache", seed=0, **settings):
+                 preprocess_workers=1, cache_root="data/cache", seed=0, grammar_state=False,
+                 **settings):
         super().__init__()
         self.settings = PreprocessSettings(source=dict(source), categories=list(categories),
                                            seed=seed, **settings)
         self.cache_root, self.context, self.rows = cache_root, context, rows_per_batch
         self.num_workers, self.filter_categories = num_workers, filter_categories
         self.preprocess_workers, self.seed = preprocess_workers, seed
+        self.grammar_state = grammar_state  # batches carry the grammar state per token
         self.directory = None
         self.meta = None
+        self._states_of = None
 
     def shapes(self):
         """The source's shapes, a generator: nothing is read before it is iterated."""
@@ -237,6 +265,8 @@ class ARMeshDataModule(_Base):
         if self.meta["longest_sequence"] - 1 > self.context:
             raise DataError(f"data.context={self.context} is shorter than the longest "
                             f"sequence ({self.meta['longest_sequence']} tokens)")
+        if self.grammar_state:
+            self._states_of = grammar_states_of(self.directory)
 
     @property
     def vocab_size(self) -> int:
@@ -247,7 +277,8 @@ class ARMeshDataModule(_Base):
                              seed=self.seed)
         if self.trainer is not None:
             shards.set_epoch(self.trainer.current_epoch)
-        return DataLoader(_Packed(shards, self.context, self.rows), batch_size=None,
+        return DataLoader(_Packed(shards, self.context, self.rows, self._states_of),
+                          batch_size=None,
                           num_workers=self.num_workers)
 
     def train_dataloader(self):

@@ -27,6 +27,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
@@ -37,6 +38,7 @@ from armesh.tokens.faces import FaceTokenizer
 from armesh.tokens.grammar import Grammar
 from armesh.tokens.kindmask import NO_LIMIT, KindMask
 from armesh.tokens.layout import BOS, CATEGORY0, EOS
+from armesh.tokens.state import grammar_state, id_states
 
 __all__ = ["SampleSettings", "Sample", "sample", "resolve_category", "resolve_categories",
            "sample_categories", "settings_for", "category_counts", "token_budget",
@@ -178,9 +180,12 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
     budget = token_budget(model, settings)
     cache = model.new_cache(len(rows), budget, device=device)
     prefix = torch.tensor([row.ids for row in rows], device=device)
+    with_state = model.cfg.grammar_state
+    state = (torch.tensor(np.stack([id_states(tokenizer, row.ids) for row in rows]),
+                          device=device) if with_state else None)
     starts = _first_tokens(tokenizer)
     clock = time.perf_counter()
-    logits = model(prefix, kv_cache=cache)[:, -1]
+    logits = model(prefix, kv_cache=cache, state=state)[:, -1]
     while any(row.stop is None for row in rows):
         _sync(device)
         now = time.perf_counter()
@@ -220,7 +225,11 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         now = time.perf_counter()
         timing["grammar_s"] = timing.get("grammar_s", 0.0) + now - clock
         clock = now
-        logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache)[:, -1]
+        if with_state:  # finished rows: their (ignored) token is PAD in the DONE state
+            state = torch.tensor([grammar_state(row.grammar) for row in rows],
+                                 device=device)[:, None]
+        logits = model(torch.tensor(step, device=device)[:, None], kv_cache=cache,
+                       state=state)[:, -1]
     return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
                    row.category, tokenizer=tokenizer) for row in rows]
 

@@ -46,11 +46,12 @@ class ARMeshLM(L.LightningModule):
     def on_save_checkpoint(self, checkpoint):
         save_info(checkpoint, self.info)
 
-    def forward(self, idx, doc_ids=None):
-        return self.model(idx, doc_ids=doc_ids)
+    def forward(self, idx, doc_ids=None, state=None):
+        return self.model(idx, doc_ids=doc_ids, state=state)
 
     def _step(self, batch):
-        logits = self._compiled[0](batch["idx"], doc_ids=batch["doc_ids"])
+        logits = self._compiled[0](batch["idx"], doc_ids=batch["doc_ids"],
+                                   state=batch.get("state"))
         targets = batch["targets"]
         loss = F.cross_entropy(logits.float().flatten(0, 1), targets.flatten(), ignore_index=-100)
         mask = targets != -100

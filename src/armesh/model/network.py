@@ -30,6 +30,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from armesh.tokens.state import STATE_SIZES
+
 BACKENDS = ("auto", "sdpa_mask", "flex", "varlen", "reference")
 
 
@@ -50,6 +52,9 @@ class GPTConfig:
     tie_embeddings: bool = True
     attention: str = "auto"  # one of BACKENDS
     compile: bool = False  # maybe_compile() wraps the model in torch.compile
+    # add embeddings of the grammar's state (armesh.tokens.state) to the token embedding;
+    # forward() then needs `state`
+    grammar_state: bool = False
 
     def __post_init__(self):
         if self.n_embd % self.n_head:
@@ -436,6 +441,10 @@ class GPT(nn.Module):
                 ln_f=RMSNorm(cfg.n_embd),
             )
         )
+        if cfg.grammar_state:
+            # one table per state field (phase, labels left, vertices), summed
+            self.transformer["wse"] = nn.ModuleList(
+                [nn.Embedding(size, cfg.n_embd) for size in STATE_SIZES])
         self.lm_head = nn.Linear(cfg.n_embd, cfg.vocab_size, bias=False)
         if cfg.tie_embeddings:
             # One matrix both reads and writes tokens: fewer parameters, and it helps
@@ -489,6 +498,7 @@ class GPT(nn.Module):
         doc_ids: torch.Tensor | None = None,
         positions: torch.Tensor | None = None,
         kv_cache: KVCache | None = None,
+        state: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """idx (B, T) token ids -> logits (B, T, V).
 
@@ -496,8 +506,17 @@ class GPT(nn.Module):
         positions restart at 0 for each. positions (B, T): explicit RoPE positions; the
         default is the index within the document, or cache length + index with a cache.
         kv_cache: append this call's keys and values and attend over everything cached;
-        no doc_ids then (one document per row)."""
+        no doc_ids then (one document per row).
+        state (B, T, N_STATE): the grammar's state after each token, for a model with
+        cfg.grammar_state (armesh.tokens.state: `base_states`, `grammar_state`)."""
         B, T = idx.shape
+        if self.cfg.grammar_state != (state is not None):
+            raise ValueError("this model needs the grammar state (state=...)"
+                             if self.cfg.grammar_state else
+                             "state=... given, but this model has no grammar-state input")
+        if state is not None and state.shape != (B, T, len(STATE_SIZES)):
+            raise ValueError(f"state has shape {tuple(state.shape)}, expected "
+                             f"{(B, T, len(STATE_SIZES))}")
         device = idx.device
         cache_len = None
         if kv_cache is not None:
@@ -525,7 +544,11 @@ class GPT(nn.Module):
                 positions = torch.arange(T, device=device).expand(B, T)
         cos, sin = rope_cos_sin(positions, self.inv_freq)  # (B, 1, T, D/2) each
 
-        x = self.transformer.drop(self.transformer.wte(idx))  # (B, T, C)
+        x = self.transformer.wte(idx)  # (B, T, C)
+        if state is not None:
+            for field, table in enumerate(self.transformer.wse):
+                x = x + table(state[..., field])
+        x = self.transformer.drop(x)
         for block in self.transformer.h:
             x = block(x, cos, sin, mask, kv_cache)
         x = self.transformer.ln_f(x)

@@ -235,6 +235,14 @@ class BPETokenizer:
         out = np.where(special[owner], base_special[owner], out)
         return out.astype(np.int32)
 
+    def id_ends(self, model_ids) -> np.ndarray:
+        """Per model id (PAD dropped, as in `decode`), the index in `decode`'s output of
+        the last base token it expands to."""
+        ids = np.asarray(model_ids, dtype=np.int64).reshape(-1)
+        ids = ids[ids != self.pad_id]
+        lens = np.where(ids >= self._n_bpe, 1, self._len[np.minimum(ids, self._n_bpe - 1)])
+        return np.cumsum(lens) - 1
+
     def decode_batch(self, batch) -> list[np.ndarray]:
         return [self.decode(ids) for ids in batch]
 
