@@ -20,18 +20,15 @@ import torch
 
 from armesh.data.datamodule import TokenShards
 from armesh.model.checkpoint import load_checkpoint
-from armesh.tokens.state import id_states
+from armesh.tokens.state import AT_BOUNDARY, id_states
+from loss_by_kind import teacher_forced_logits
 
-AT_BOUNDARY = 8  # the phase code of "vsid high byte or EOS next" (armesh.tokens.state)
 
-
-@torch.no_grad()
 def boundary_eos(model, tokenizer, ids) -> tuple[np.ndarray, np.ndarray]:
     """(P(EOS) after each boundary id, vertices there) of one sequence."""
     ids = [int(t) for t in ids]
     states = id_states(tokenizer, ids)[:-1]
-    state = torch.from_numpy(states[None]) if model.cfg.grammar_state else None
-    logits = model(torch.tensor([ids[:-1]]), state=state)[0].float()
+    logits = teacher_forced_logits(model, ids, tokenizer)
     p_eos = torch.softmax(logits, dim=-1)[:, tokenizer.eos_id].numpy()
     at = np.flatnonzero(states[:, 0] == AT_BOUNDARY)
     return p_eos[at], states[at, 3]

@@ -77,12 +77,17 @@ def wrong_category(ids, tokenizer, n_categories):
 
 
 @torch.no_grad()
-def token_nll(model, ids, tokenizer) -> np.ndarray:
-    """NLL of ids[1:] given the prefix, one forward pass."""
-    x = torch.tensor([ids[:-1]])
+def teacher_forced_logits(model, ids, tokenizer) -> torch.Tensor:
+    """(len(ids) - 1, V) fp32 logits of ids[1:] given the prefix, one forward pass; a
+    grammar-state model also gets the state after each input id."""
     state = (torch.from_numpy(id_states(tokenizer, ids)[None, :-1])
              if model.cfg.grammar_state else None)
-    logits = model(x, state=state)[0].float()
+    return model(torch.tensor([ids[:-1]]), state=state)[0].float()
+
+
+def token_nll(model, ids, tokenizer) -> np.ndarray:
+    """NLL of ids[1:] given the prefix."""
+    logits = teacher_forced_logits(model, ids, tokenizer)
     return F.cross_entropy(logits, torch.tensor(ids[1:]), reduction="none").numpy()
 
 

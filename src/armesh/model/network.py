@@ -30,7 +30,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from armesh.tokens.state import STATE_SIZES
+from armesh.tokens.state import N_STATE, STATE_SIZES
 
 BACKENDS = ("auto", "sdpa_mask", "flex", "varlen", "reference")
 
@@ -514,9 +514,8 @@ class GPT(nn.Module):
             raise ValueError("this model needs the grammar state (state=...)"
                              if self.cfg.grammar_state else
                              "state=... given, but this model has no grammar-state input")
-        if state is not None and state.shape != (B, T, len(STATE_SIZES)):
-            raise ValueError(f"state has shape {tuple(state.shape)}, expected "
-                             f"{(B, T, len(STATE_SIZES))}")
+        if state is not None and state.shape != (B, T, N_STATE):
+            raise ValueError(f"state has shape {tuple(state.shape)}, expected {(B, T, N_STATE)}")
         device = idx.device
         cache_len = None
         if kv_cache is not None:

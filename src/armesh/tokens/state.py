@@ -24,7 +24,8 @@ from armesh.tokens.grammar import (CATEGORY, DONE, EDGE, MID, OFFSET, ROOT, STAR
 from armesh.tokens.layout import (BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0,
                                   N_SPLIT_SYMBOLS, VLABEL0)
 
-__all__ = ["STATE_SIZES", "N_STATE", "base_states", "grammar_state", "id_states"]
+__all__ = ["STATE_SIZES", "N_STATE", "AT_BOUNDARY", "base_states", "grammar_state",
+           "id_states"]
 
 # phase codes: the grammar's phases, with the six fp16 bytes of the root and of an
 # offset told apart (the model must know which coordinate byte it writes)
@@ -32,6 +33,7 @@ _CODE = {START: 0, CATEGORY: 1, ROOT: 2, VSID_HI: 8, VSID_LO: 9, OFFSET: 10, VLA
          TRI: 17, EDGE: 18, MID: 19, DONE: 20}
 STATE_SIZES = (21, 64, 64, 512)  # phase codes, triangle labels, edge labels, vertices
 N_STATE = len(STATE_SIZES)
+AT_BOUNDARY = _CODE[VSID_HI]  # the phase code after the root or a split: vsid or EOS next
 _LIMITS = np.array(STATE_SIZES) - 1
 
 
@@ -43,8 +45,9 @@ def grammar_state(grammar: Grammar) -> tuple:
     if grammar.star is not None:
         tri_left = len(grammar.star[1]) - grammar.n_triangle_labels
         edge_left = len(grammar.star[0]) - grammar.n_edge_labels
-    state = np.minimum([code, tri_left, edge_left, grammar.n_vertices], _LIMITS)
-    return tuple(int(v) for v in state)
+    # plain ints: the sampler calls this per row and token
+    return tuple(min(v, size - 1) for v, size in
+                 zip((code, tri_left, edge_left, grammar.n_vertices), STATE_SIZES))
 
 
 def base_states(base_tokens) -> np.ndarray:
