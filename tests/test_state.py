@@ -11,8 +11,8 @@ from armesh.geometry.gslim import encode, simplify_to
 from armesh.geometry.io import load
 from armesh.model.network import GPT, GPTConfig
 from armesh.tokens.bpe import BPETokenizer
-from armesh.tokens.grammar import Grammar
-from armesh.tokens.layout import encode_psc, split_segments
+from armesh.tokens.grammar import EDGE, Grammar
+from armesh.tokens.layout import ELABEL0, encode_psc, split_segments
 from armesh.tokens.state import N_STATE, STATE_SIZES, base_states, grammar_state, id_states
 
 from conftest import SHARED_MESHES
@@ -61,10 +61,33 @@ def test_states_say_what_the_split_needs(sequences):
     grammar = Grammar(4)
     for token in tokens[:segments[5][0] + 2].tolist():  # into the 5th split: vsid read
         grammar.push(token)
-    code, tri_left, edge_left, vertices = states[segments[5][0] + 1]
+    code, tri_left, edge_left, vertices, edge_mask, *bins = states[segments[5][0] + 1]
     assert (tri_left, edge_left) == (len(grammar.star[1]), len(grammar.star[0]))
     assert vertices == 5 == grammar.n_vertices
+    # the split vertex's position, 64 bins over [-0.55, 0.55] per coordinate, from 1
+    position = np.array(grammar.replay.positions[grammar.vsid])
+    assert np.abs(position).max() < 0.55
+    np.testing.assert_array_equal(bins, np.floor((position + 0.55) / 1.1 * 64) + 1)
+    assert (states[:segments[0][1], 5:] == 0).all()  # no split vertex in the root
     assert states[-1][0] == STATE_SIZES[0] - 1  # after EOS: done
+
+
+def test_the_edge_mask_is_what_the_grammar_allows_next(sequences):
+    """Before every edge label the fifth field names exactly the edge labels the grammar
+    accepts (its own rule check, not the mask's code), and is 0 everywhere else."""
+    n_restricted = 0
+    for name, tokens, _, category in sequences:
+        masks = base_states(tokens)[:, 4]
+        grammar = Grammar(4 if category is not None else 0)
+        for i, token in enumerate(tokens.tolist()):
+            grammar.push(token)
+            if grammar.phase == EDGE:
+                accepted = {lab for lab in range(4) if grammar.accepts(ELABEL0 + lab)}
+                assert accepted == {lab for lab in range(4) if masks[i] >> lab & 1}, (name, i)
+                n_restricted += len(accepted) < 4
+            else:
+                assert masks[i] == 0, (name, i)
+    assert n_restricted > 100  # the rules do bite in these sequences
 
 
 def test_id_states_are_the_base_states_at_each_id_end(sequences, tokenizer):
@@ -117,6 +140,34 @@ def test_model_reads_the_state_and_insists_on_it(sequences, tokenizer):
         small_model(tokenizer, False)(x, state=state)
     with pytest.raises(ValueError, match="state has shape"):
         model(x, state=state[..., :2])
+
+
+def test_a_model_reads_only_its_state_fields(sequences, tokenizer):
+    """A checkpoint written before the later fields (no `state_fields` in its config)
+    builds four tables and ignores the fields after them; a five-field model reads the
+    allowed edge labels but not the position."""
+    written_before = {k: v for k, v in small_model(tokenizer).cfg.to_dict().items()
+                      if k != "state_fields"}
+    model = GPT(GPTConfig.from_dict(written_before)).eval()
+    assert len(model.transformer.wse) == 4
+    five = GPT(GPTConfig.from_dict({**written_before, "state_fields": 5})).eval()
+    full = small_model(tokenizer)
+    assert len(full.transformer.wse) == N_STATE == 8
+    _, tokens, segments, _ = sequences[0]
+    ids = tokenizer.encode(tokens, segments)
+    x = torch.tensor(ids[None, :-1].astype(np.int64))
+    state = torch.from_numpy(id_states(tokenizer, ids)[None, :-1])
+    assert (state[..., 4] > 0).any() and (state[..., 5:] > 0).any()
+    no_mask, no_position = state.clone(), state.clone()
+    no_mask[..., 4:] = 0
+    no_position[..., 5:] = 0
+    with torch.no_grad():
+        torch.testing.assert_close(model(x, state=state), model(x, state=no_mask))
+        torch.testing.assert_close(five(x, state=state), five(x, state=no_position))
+        assert not torch.allclose(five(x, state=state), five(x, state=no_mask))
+        assert not torch.allclose(full(x, state=state), full(x, state=no_position))
+    with pytest.raises(ValueError, match="state_fields=9"):
+        GPTConfig(vocab_size=10, n_layer=1, n_head=1, n_embd=8, state_fields=9)
 
 
 class RecordingModel(torch.nn.Module):

@@ -35,7 +35,7 @@ class ARMeshLM(L.LightningModule):
         # the contract travels as its own checkpoint entry, not among the hyperparameters
         self.save_hyperparameters(ignore=["info"])
         self.info = info
-        config = GPTConfig(**info.model)
+        config = GPTConfig.from_dict(info.model)
         self.model = GPT(config)
         if pretrained:
             load_weights(self.model, pretrained)

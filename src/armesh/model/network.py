@@ -55,6 +55,9 @@ class GPTConfig:
     # add embeddings of the grammar's state (armesh.tokens.state) to the token embedding;
     # forward() then needs `state`
     grammar_state: bool = False
+    # how many of the state's fields the model reads (the first ones): 4 for checkpoints
+    # written before the allowed-edge-labels field existed
+    state_fields: int = N_STATE
 
     def __post_init__(self):
         if self.n_embd % self.n_head:
@@ -63,6 +66,8 @@ class GPTConfig:
             raise ValueError("the head dimension n_embd // n_head must be even for RoPE")
         if self.attention not in BACKENDS:
             raise ValueError(f"attention={self.attention!r}; expected one of {BACKENDS}")
+        if not 1 <= self.state_fields <= N_STATE:
+            raise ValueError(f"state_fields={self.state_fields}; expected 1..{N_STATE}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,7 +76,10 @@ class GPTConfig:
     def from_dict(cls, d: dict) -> "GPTConfig":
         # Ignore unknown keys so that checkpoints written by a newer version still load.
         names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
+        d = {k: v for k, v in d.items() if k in names}
+        if d.get("grammar_state") and "state_fields" not in d:
+            d["state_fields"] = 4  # written before the fifth field
+        return cls(**d)
 
 
 # -----------------------------------------------------------------------------
@@ -442,9 +450,10 @@ class GPT(nn.Module):
             )
         )
         if cfg.grammar_state:
-            # one table per state field (phase, labels left, vertices), summed
+            # one table per state field (phase, labels left, vertices, allowed edge
+            # labels), summed
             self.transformer["wse"] = nn.ModuleList(
-                [nn.Embedding(size, cfg.n_embd) for size in STATE_SIZES])
+                [nn.Embedding(size, cfg.n_embd) for size in STATE_SIZES[:cfg.state_fields]])
         self.lm_head = nn.Linear(cfg.n_embd, cfg.vocab_size, bias=False)
         if cfg.tie_embeddings:
             # One matrix both reads and writes tokens: fewer parameters, and it helps

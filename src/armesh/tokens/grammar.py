@@ -39,7 +39,8 @@ from armesh.tokens.layout import (BOS, BYTE0, CATEGORY0, ELABEL0, EOS, FLABEL0, 
                                   FP16_HIGH_VALID, MAX_VERTICES, MID0, PAD, TokenError, VLABEL0,
                                   fp16_from_bytes)
 
-__all__ = ["Grammar", "VocabularyTrie", "PHASE_NAMES", "FORBIDDEN_EDGE_LABELS"]
+__all__ = ["Grammar", "VocabularyTrie", "PHASE_NAMES", "FORBIDDEN_EDGE_LABELS",
+           "star_edge_triangles"]
 
 (START, CATEGORY, ROOT, VSID_HI, VSID_LO, OFFSET, VLABEL, TRI, EDGE, MID,
  DONE) = range(11)
@@ -53,6 +54,19 @@ _HIGH_BYTES = [FP16_0 + b for b in range(256) if FP16_HIGH_VALID[b]]
 FP16_VALUES = np.arange(65536, dtype=np.uint16).view(np.float16).astype(np.float64)
 FP16_VALUES = FP16_VALUES.reshape(256, 256)
 _ALL_BYTES = list(range(FP16_0, FP16_0 + 256))
+
+
+def star_edge_triangles(star_others) -> list:
+    """Per star edge, the indices of the star triangles that contain it, from
+    `Replay.star_others` (each star triangle holds two star edges: those to its far
+    pair)."""
+    _, _, edge_others, tri_others = star_others
+    index = {a: j for j, a in enumerate(edge_others)}
+    edge_triangles = [[] for _ in edge_others]
+    for f, (a, b) in enumerate(tri_others):
+        edge_triangles[index[a]].append(f)
+        edge_triangles[index[b]].append(f)
+    return edge_triangles
 
 
 class Grammar:
@@ -162,6 +176,11 @@ class Grammar:
     def n_triangle_labels(self) -> int:
         """Triangle labels of the current split decoded so far."""
         return len(self._tri_labels)
+
+    @property
+    def triangle_labels(self) -> list:
+        """The triangle labels (F0..F2) of the current split decoded so far."""
+        return self._tri_labels
 
     @property
     def n_edge_labels(self) -> int:
@@ -316,13 +335,8 @@ class Grammar:
 
     def _star(self, vsid):
         """Star of vsid plus, per star edge, the star triangles that contain it."""
-        edge_ids, tri_ids, edge_others, tri_others = self.replay.star_others(vsid)
-        index = {a: j for j, a in enumerate(edge_others)}
-        edge_triangles = [[] for _ in edge_ids]
-        for f, (a, b) in enumerate(tri_others):
-            edge_triangles[index[a]].append(f)
-            edge_triangles[index[b]].append(f)
-        return (edge_ids, tri_ids, (edge_ids, tri_ids, edge_others, tri_others), edge_triangles)
+        star = self.replay.star_others(vsid)
+        return (star[0], star[1], star, star_edge_triangles(star))
 
     def _apply_split(self, midpoint: bool):
         offset = tuple(fp16_from_bytes(self._bytes))
