@@ -11,6 +11,7 @@ from armesh.model.network import GPT, GPTConfig
 from armesh.generate.sampler import SampleSettings, filtered_scores, sample
 from armesh.tokens.layout import encode_psc, split_segments
 from armesh.tokens.decode import decode_tokens
+from armesh.tokens.grammar import Grammar
 
 from conftest import assert_valid
 
@@ -227,3 +228,54 @@ def test_token_prefix_cuts_to_the_last_complete_split(tokenizer, untrained):
             assert prefix.n_vertices == s.psc.lod(n_vertices=1 + k).n_vertices
         assert s.token_prefix(1.0).n_vertices == s.psc.n_vertices
         assert s.lod(0.5).n_vertices == s.psc.lod(ratio=0.5).n_vertices
+
+
+def merge_pairs_inside_splits(id_lists, tokenizer, n_categories=4):
+    """(pairs, forced): how many adjacent BPE ids inside one split have a merge rule (the
+    encoder never leaves one), and how many of those came where every id the grammar
+    accepted was a merge partner of the one before."""
+    followers, pairs, forced = tokenizer.merge_followers(), 0, 0
+    for ids in id_lists:
+        grammar = Grammar(n_categories)
+        previous = None
+        for i in ids:
+            if i >= tokenizer.n_bpe:  # BOS, category, EOS
+                grammar.push_run([int(t) for t in tokenizer.decode([i])])
+                previous = None
+                continue
+            if previous is not None and i in followers[previous]:
+                pairs += 1
+                forced += all(c in followers[previous] for c in accepted(grammar, tokenizer))
+            assert grammar.push_run(tokenizer.expansions[i])
+            previous = None if grammar.at_boundary else i
+    return pairs, forced
+
+
+def accepted(grammar, tokenizer):
+    """The BPE ids whose whole expansion the grammar accepts next."""
+    ids = []
+    for c, run in enumerate(tokenizer.expansions):
+        handle = grammar.snapshot()
+        if grammar.push_run(run):
+            ids.append(c)
+            grammar.rollback(handle)
+    return ids
+
+
+def test_canonical_sampling_never_draws_a_pair_bpe_would_merge(tokenizer, untrained):
+    """The encoder never leaves a merge pair inside a split, so the sampler draws one
+    only where nothing else fits (an untrained model walks into a few such spots)."""
+    shapes = [generate(c, s) for c in ("chair", "lamp") for s in range(2, 4)]
+    encoded = [tokenizer.encode(*encode_psc(encode(sc), category=i)) for i, sc in
+               enumerate(shapes)]
+    assert sum(map(len, tokenizer.merge_followers())) > 100
+    assert merge_pairs_inside_splits(encoded, tokenizer) == (0, 0)  # what training sees
+    settings = SampleSettings(max_tokens=400, batch_size=16, seed=4)
+    free = sample(untrained, tokenizer, 16, replace(settings, canonical=False), category=1,
+                  n_categories=4)
+    free_pairs, free_forced = merge_pairs_inside_splits([s.ids for s in free], tokenizer)
+    canonical = sample(untrained, tokenizer, 16, settings, category=1, n_categories=4)
+    check(canonical, tokenizer)
+    pairs, forced = merge_pairs_inside_splits([s.ids for s in canonical], tokenizer)
+    assert pairs == forced < free_pairs
+    assert sum(len(s.psc.splits) for s in canonical) > 50

@@ -95,6 +95,9 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--top-k", type=int, help="default: the checkpoint's, else none")
     p.add_argument("--top-p", type=float, help="default: the checkpoint's, else none")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)
+    p.add_argument("--any-segmentation", action="store_true",
+                   help="PSC models: also draw ids that BPE would have merged with the id "
+                   "before (off by default: the model saw canonical encodings only)")
     p.add_argument("--batch-size", type=int, default=batch_size)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")

@@ -5,7 +5,12 @@ base tokens cannot follow each sequence's state are masked out (`KindMask`, cach
 state pattern), temperature, top-k and top-p are applied, and SHORTLIST independent
 draws are made per sequence. On the host each sequence takes the first draw whose whole
 base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
-the part the kind mask leaves to it). Independent draws until the first valid one are
+the part the kind mask leaves to it). With `settings.canonical` (the default) the draws
+also skip every id that BPE would have merged with the id before it inside a split: the
+model was trained on canonical encodings only, and a sampled non-canonical pair (issue
+10 measured one in 20 adjacent pairs of a model's samples) hands it a context it never
+saw; where only such ids fit, the fallbacks below take one. Independent draws until the
+first valid one are
 rejection sampling, an exact sample from the model's distribution restricted to the
 valid entries; in the rare case that all draws are invalid, a Gumbel-perturbed order over
 the entries whose first base token fits gives the same distribution exactly. No
@@ -163,6 +168,8 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
                          f"{budget}-token budget")
     generator = torch.Generator(device=device).manual_seed(settings.seed)
     masks = _MaskTable(tokenizer, device)  # shared by the batches: patterns recur
+    if settings.canonical:
+        masks.followers = tokenizer.merge_followers()
     out = []
     for start in range(0, n, settings.batch_size):
         rows = [_Row(n_categories, category, tokenizer, settings.min_vertices, prompt,
@@ -194,7 +201,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         # on the device: kind mask, filters, SHORTLIST draws per row for the whole batch;
         # only the draws travel to the host
         logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
-        scores = filtered_scores(logits, settings)
+        scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings)
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
                                   generator=generator).cpu().tolist()
         step = []
@@ -249,6 +256,7 @@ class _MaskTable:
         self.vsid_min = torch.as_tensor(self.kinds.vsid_min, device=device)
         self.first_byte = torch.as_tensor(self.kinds.first_byte, device=device)
         self.device = device
+        self.followers = None  # BPETokenizer.merge_followers() when sampling canonically
 
     def rows(self, rows) -> torch.Tensor:
         """(B, V) masks; finished rows get an all-true row (their token is ignored)."""
@@ -267,6 +275,26 @@ class _MaskTable:
         limits = torch.tensor(limits, device=self.device)
         return (self.table[torch.tensor(ids, device=self.device)]
                 & (self.vsid_min < limits[:, :1]) & (self.first_byte < limits[:, 1:]))
+
+    def canonical(self, logits, rows, tokenizer) -> torch.Tensor:
+        """`logits` with -inf on every id that would make a merge pair with its row's
+        last id (a copy; the logits themselves stay for the exact fallback)."""
+        if self.followers is None:
+            return logits
+        row_index, columns = [], []
+        for r, row in enumerate(rows):
+            last = row.ids[-1]
+            if (row.stop is None and last < tokenizer.n_bpe
+                    and (tokenizer.cross_splits or not row.grammar.at_boundary)):
+                columns += self.followers[last]
+                row_index += [r] * len(self.followers[last])
+        if not columns:
+            return logits
+        out = logits.clone()
+        out[torch.tensor(row_index, device=self.device),
+            torch.tensor(columns, device=self.device)] = float("-inf")
+        stuck = ~torch.isfinite(out).any(dim=-1)  # only merge partners fit: allow them
+        return torch.where(stuck[:, None], logits, out)
 
     def _id(self, pattern):
         found = self.index.get(pattern)

@@ -36,6 +36,9 @@ class SampleSettings:
     seed: int = 0
     batch_size: int = 64
     bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
+    # PSC models: never draw an id that BPE would have merged with the one before (the
+    # model was trained on canonical encodings only; see `armesh.generate.sampler`)
+    canonical: bool = True
 
     def __post_init__(self):
         if self.temperature <= 0:

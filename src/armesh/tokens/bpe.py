@@ -246,6 +246,18 @@ class BPETokenizer:
     def decode_batch(self, batch) -> list[np.ndarray]:
         return [self.decode(ids) for ids in batch]
 
+    def merge_followers(self) -> list[list[int]]:
+        """Per BPE id a, the ids b that BPE merges when b follows a. The encoder merges
+        until no adjacent pair inside a segment has a merge rule, so an encoded sequence
+        never holds such a pair (across segments it may, unless `cross_splits`); a
+        sampler that emits one gives the model a segmentation it never saw in training."""
+        vocab = self.tokenizer.get_vocab()
+        followers: list[list[int]] = [[] for _ in range(self._n_bpe)]
+        for merge in json.loads(self.tokenizer.to_str())["model"]["merges"]:
+            a, b = merge.split(" ") if isinstance(merge, str) else merge
+            followers[vocab[a]].append(vocab[b])
+        return followers
+
     # ------------------------------------------------------------ files
     def to_json(self) -> str:
         """The file content: metadata plus the tokenizers JSON, deterministic."""
