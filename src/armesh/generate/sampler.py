@@ -10,10 +10,10 @@ also skip every id that BPE would have merged with the id before it inside a spl
 model was trained on canonical encodings only, and a sampled non-canonical pair (issue
 10 measured one in 20 adjacent pairs of a model's samples) hands it a context it never
 saw; where only such ids fit, the fallbacks below take one. Independent draws until the
-first valid one are
-rejection sampling, an exact sample from the model's distribution restricted to the
-valid entries; in the rare case that all draws are invalid, a Gumbel-perturbed order over
-the entries whose first base token fits gives the same distribution exactly. No
+first valid one are rejection sampling, an exact sample from the model's distribution
+restricted to the valid entries; in the rare case that all draws are invalid, a
+Gumbel-perturbed order over the entries whose first base token fits gives the same
+distribution exactly. No
 full-vocabulary grammar mask is paid for (`VocabularyTrie.mask` costs ~10 ms).
 
 A token is checked against the grammar before it enters the KV cache, and every base
@@ -167,9 +167,8 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
         raise ValueError(f"the prompt has {len(prompt)} tokens: no room left in the "
                          f"{budget}-token budget")
     generator = torch.Generator(device=device).manual_seed(settings.seed)
-    masks = _MaskTable(tokenizer, device)  # shared by the batches: patterns recur
-    if settings.canonical:
-        masks.followers = tokenizer.merge_followers()
+    # shared by the batches: patterns recur
+    masks = _MaskTable(tokenizer, device, canonical=settings.canonical)
     out = []
     for start in range(0, n, settings.batch_size):
         rows = [_Row(n_categories, category, tokenizer, settings.min_vertices, prompt,
@@ -249,14 +248,15 @@ def _sync(device):
 class _MaskTable:
     """`KindMask` patterns -> rows of one device tensor, so a batch's masks are a gather."""
 
-    def __init__(self, tokenizer, device):
+    def __init__(self, tokenizer, device, canonical=False):
         self.kinds = KindMask(tokenizer.expansions, tokenizer.vocab_size, tokenizer.eos_id)
         self.index: dict = {}
         self.table = torch.zeros((64, tokenizer.vocab_size), dtype=torch.bool, device=device)
         self.vsid_min = torch.as_tensor(self.kinds.vsid_min, device=device)
         self.first_byte = torch.as_tensor(self.kinds.first_byte, device=device)
         self.device = device
-        self.followers = None  # BPETokenizer.merge_followers() when sampling canonically
+        # per id, the ids BPE merges after it, for canonical sampling
+        self.followers = tokenizer.merge_followers() if canonical else None
 
     def rows(self, rows) -> torch.Tensor:
         """(B, V) masks; finished rows get an all-true row (their token is ignored)."""

@@ -55,8 +55,8 @@ class GPTConfig:
     # add embeddings of the grammar's state (armesh.tokens.state) to the token embedding;
     # forward() then needs `state`
     grammar_state: bool = False
-    # how many of the state's fields the model reads (the first ones): 4 for checkpoints
-    # written before the allowed-edge-labels field existed
+    # how many of the state's fields the model reads (the first ones); checkpoints
+    # written before this setting existed read 4
     state_fields: int = N_STATE
 
     def __post_init__(self):
@@ -451,7 +451,7 @@ class GPT(nn.Module):
         )
         if cfg.grammar_state:
             # one table per state field (phase, labels left, vertices, allowed edge
-            # labels), summed
+            # labels, position bins) it reads, summed
             self.transformer["wse"] = nn.ModuleList(
                 [nn.Embedding(size, cfg.n_embd) for size in STATE_SIZES[:cfg.state_fields]])
         self.lm_head = nn.Linear(cfg.n_embd, cfg.vocab_size, bias=False)
