@@ -98,8 +98,8 @@ def grammar_state(grammar: Grammar) -> tuple:
 def base_states(base_tokens) -> np.ndarray:
     """(n, N_STATE) int64: the state after each base token of a sequence BOS [category]
     root splits [EOS], as `grammar_state` gives it. The star sizes are read from the
-    split's own label runs, so a prefix must end at a split boundary; only the allowed
-    edge labels need the star's topology, which a positions-free replay gives."""
+    split's own label runs, so a prefix must end at a split boundary; the allowed edge
+    labels and the position bins come from one replay of the splits."""
     t = np.asarray(base_tokens, dtype=np.int64).reshape(-1)
     n = len(t)
     index = np.arange(n)
@@ -156,7 +156,9 @@ def _replayed_fields(t, split, hi, is_fp16, is_tri, is_edge, is_mid, star_known,
     n_splits = int(split[asking[-1]])  # the splits up to the last one that asks
     first = np.flatnonzero(hi)[:n_splits]
     vsids = (((t[first] - BYTE0) << 8) | (t[first + 1] - BYTE0)).tolist()
-    vertex_labels = (t[first + 8] - VLABEL0 + V0).tolist()  # hi, lo, 6 offset bytes, vlabel
+    is_vlabel = (t >= VLABEL0) & (t < FLABEL0)
+    vertex_labels = [labels[0] for labels in
+                     _by_split(t[is_vlabel] - VLABEL0 + V0, split[is_vlabel], n_splits)]
     tri_labels = _by_split(t[is_tri] - FLABEL0 + F0, split[is_tri], n_splits)
     edge_labels = _by_split(t[is_edge] - ELABEL0 + E0, split[is_edge], n_splits)
     midpoints = _by_split(t[is_mid] - MID0, split[is_mid], n_splits)
