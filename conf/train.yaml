@@ -15,6 +15,7 @@ compile: false
 
 sampling:                # armesh generate / refine's defaults for this model (kept in its checkpoints)
   temperature: 1.0
+  geometry_temperature: null  # PSC models: the coordinate bytes' temperature (null: temperature)
   top_k: null
   top_p: null
 

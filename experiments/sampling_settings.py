@@ -19,7 +19,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-FLAGS = {"temperature": "--temperature", "top_k": "--top-k", "top_p": "--top-p"}
+FLAGS = {"temperature": "--temperature", "geometry_temperature": "--geometry-temperature",
+         "top_k": "--top-k", "top_p": "--top-p"}
 
 
 def parse_setting(text: str) -> dict[str, str]:
@@ -74,7 +75,8 @@ def main() -> None:
     parser.add_argument("checkpoint", type=Path)
     parser.add_argument("--cache", type=Path, required=True, help="the run's token cache")
     parser.add_argument("--setting", action="append", required=True,
-                        help="key=value[,key=value] of temperature, top_k, top_p")
+                        help="key=value[,key=value] of temperature, geometry_temperature, "
+                        "top_k, top_p")
     parser.add_argument("-n", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--points", type=int, default=512)

@@ -88,6 +88,28 @@ def test_seeded_and_filters(tokenizer, untrained):
     assert torch.isfinite(scores).sum() == 1
 
 
+def test_geometry_temperature_cools_only_the_coordinate_bytes(tokenizer, untrained):
+    """Near zero, an id drawn where a coordinate byte comes next is the model's argmax
+    given the context: the root (nothing before it is random) agrees across seeds, while
+    the labels keep `temperature` and still vary. (An id drawn at a vsid may carry offset
+    bytes too, merged by BPE: it keeps `temperature`.)"""
+    def run(seed, geometry_temperature):
+        settings = SampleSettings(max_tokens=120, min_vertices=2, batch_size=8, seed=seed,
+                                  geometry_temperature=geometry_temperature)
+        samples = sample(untrained, tokenizer, 8, settings, category=1, n_categories=4)
+        check(samples, tokenizer)
+        return samples
+
+    cold = run(0, 1e-6) + run(1, 1e-6)
+    assert all(s.psc.splits for s in cold)
+    assert len({s.psc.root for s in cold}) == 1
+    assert len({tuple(s.ids) for s in cold}) > len(cold) // 2  # the labels still vary
+    warm = run(0, None) + run(1, None)
+    assert len({s.psc.root for s in warm}) > 1
+    with pytest.raises(ValueError, match="geometry_temperature"):
+        SampleSettings(geometry_temperature=0)
+
+
 def test_bad_arguments(tokenizer, untrained):
     with pytest.raises(ValueError, match="category"):
         sample(untrained, tokenizer, 1, category=9, n_categories=4)
@@ -211,6 +233,10 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
                                                              "unknown": 1})
     settings = settings_for(info, top_p=None, temperature=0.5, seed=3)
     assert (settings.top_p, settings.temperature, settings.seed) == (0.9, 0.5, 3)
+    assert settings.geometry_temperature is None
+    info.sampling["geometry_temperature"] = 0.5
+    assert settings_for(info).geometry_temperature == 0.5
+    assert settings_for(info, geometry_temperature=0.7).geometry_temperature == 0.7
     assert settings_for(info, top_p=0.7).top_p == 0.7
 
 

@@ -92,6 +92,9 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
                    "default the first)")
     p.add_argument("--temperature", type=float,
                    help="default: the checkpoint's (its run's sampling.temperature), else 1")
+    p.add_argument("--geometry-temperature", type=float,
+                   help="PSC models: the temperature of the coordinate bytes (root and "
+                   "offsets); default: the checkpoint's, else --temperature")
     p.add_argument("--top-k", type=int, help="default: the checkpoint's, else none")
     p.add_argument("--top-p", type=float, help="default: the checkpoint's, else none")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)

@@ -42,7 +42,8 @@ def sample_settings(args, info, **overrides):
     """The sampling options of `add_sampling_options` over the checkpoint's defaults."""
     from armesh.generate.sampler import settings_for
 
-    return settings_for(info, temperature=args.temperature, top_k=args.top_k,
+    return settings_for(info, temperature=args.temperature,
+                        geometry_temperature=args.geometry_temperature, top_k=args.top_k,
                         top_p=args.top_p, max_tokens=args.max_tokens, seed=args.seed,
                         batch_size=args.batch_size,
                         canonical=False if args.any_segmentation else None, **overrides)

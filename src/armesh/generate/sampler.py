@@ -2,7 +2,8 @@
 
 Per step, on the device and for the whole batch, the logits of entries whose kinds of
 base tokens cannot follow each sequence's state are masked out (`KindMask`, cached per
-state pattern), temperature, top-k and top-p are applied, and SHORTLIST independent
+state pattern), temperature (`settings.geometry_temperature` for rows that are at a
+coordinate byte), top-k and top-p are applied, and SHORTLIST independent
 draws are made per sequence. On the host each sequence takes the first draw whose whole
 base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
 the part the kind mask leaves to it). With `settings.canonical` (the default) the draws
@@ -40,7 +41,7 @@ from armesh.generate.samples import Sample, SampleSettings, filtered_scores, tok
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
 from armesh.tokens.faces import FaceTokenizer
-from armesh.tokens.grammar import Grammar
+from armesh.tokens.grammar import OFFSET, ROOT, Grammar
 from armesh.tokens.kindmask import NO_LIMIT, KindMask
 from armesh.tokens.layout import BOS, CATEGORY0, EOS
 from armesh.tokens.state import grammar_state, id_states
@@ -66,7 +67,8 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
     return names.index(name), n_categories
 
 
-SAMPLING_DEFAULTS = ("temperature", "top_k", "top_p")  # what a checkpoint may set
+# what a checkpoint may set
+SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "top_k", "top_p")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
@@ -200,7 +202,9 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         # on the device: kind mask, filters, SHORTLIST draws per row for the whole batch;
         # only the draws travel to the host
         logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
-        scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings)
+        temperature = _row_temperatures(rows, settings, device)
+        scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings,
+                                 temperature)
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
                                   generator=generator).cpu().tolist()
         step = []
@@ -215,7 +219,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                 token = _first_valid(row, _ordered(candidates, (scores[r] + noise).cpu()),
                                      tokenizer)
                 if token is None:  # outside top-k / top-p: the unfiltered order
-                    fallback = (logits[r] / settings.temperature + noise).cpu()
+                    fallback = (logits[r] / temperature[r] + noise).cpu()
                     token = _first_valid(row, _ordered(candidates, fallback), tokenizer)
             if token is None:
                 raise RuntimeError("no vocabulary entry fits the grammar "
@@ -238,6 +242,15 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                        state=state)[:, -1]
     return [Sample(row.ids, PSC(row.grammar.root, list(row.grammar.splits)), row.stop,
                    row.category, tokenizer=tokenizer) for row in rows]
+
+
+def _row_temperatures(rows, settings: SampleSettings, device) -> torch.Tensor:
+    """(B, 1) temperatures: settings.geometry_temperature for the rows whose next base
+    token is a coordinate byte (the kind mask lets an id start only with the kind the
+    row expects, so the row's phase decides for every id it may draw)."""
+    geometry = settings.geometry_temperature or settings.temperature
+    return torch.tensor([[geometry if row.stop is None and row.grammar.phase in (ROOT, OFFSET)
+                          else settings.temperature] for row in rows], device=device)
 
 
 def _sync(device):

@@ -26,6 +26,10 @@ __all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores"]
 @dataclass
 class SampleSettings:
     temperature: float = 1.0
+    # PSC models: the temperature of the ids drawn where a coordinate byte (the root's,
+    # an offset's) comes next, None: `temperature`; ids drawn at a vsid or a label keep
+    # `temperature`, even where BPE merged offset bytes into them
+    geometry_temperature: float | None = None
     top_k: int | None = None
     top_p: float | None = None
     max_tokens: int | None = None  # model tokens per sequence, BOS included
@@ -43,6 +47,8 @@ class SampleSettings:
     def __post_init__(self):
         if self.temperature <= 0:
             raise ValueError("temperature must be > 0")
+        if self.geometry_temperature is not None and self.geometry_temperature <= 0:
+            raise ValueError("geometry_temperature must be > 0")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
         if self.stop_ratio is not None:
@@ -107,10 +113,14 @@ def token_budget(model, settings: SampleSettings) -> int:
     return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
 
 
-def filtered_scores(logits: torch.Tensor, settings: SampleSettings) -> torch.Tensor:
-    """(B, V) scores with temperature, top-k and top-p applied (-inf outside)."""
+def filtered_scores(logits: torch.Tensor, settings: SampleSettings,
+                    temperature: torch.Tensor | None = None) -> torch.Tensor:
+    """(B, V) scores with temperature, top-k and top-p applied (-inf outside);
+    `temperature`, a (B, 1) tensor, replaces settings.temperature row by row."""
     scores = logits.float()
-    if settings.temperature != 1.0:
+    if temperature is not None:
+        scores = scores / temperature
+    elif settings.temperature != 1.0:
         scores = scores / settings.temperature
     if settings.top_k:
         kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
