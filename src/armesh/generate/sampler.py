@@ -14,8 +14,8 @@ saw; where only such ids fit, the fallbacks below take one. Independent draws un
 first valid one are rejection sampling, an exact sample from the model's distribution
 restricted to the valid entries; in the rare case that all draws are invalid, a
 Gumbel-perturbed order over the entries whose first base token fits gives the same
-distribution exactly. No
-full-vocabulary grammar mask is paid for (`VocabularyTrie.mask` costs ~10 ms).
+distribution exactly. No full-vocabulary grammar mask is paid for (`VocabularyTrie.mask`
+costs ~10 ms).
 
 A token is checked against the grammar before it enters the KV cache, and every base
 symbol is itself a vocabulary entry, so a valid continuation always exists and no
@@ -202,7 +202,9 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         # on the device: kind mask, filters, SHORTLIST draws per row for the whole batch;
         # only the draws travel to the host
         logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
-        temperature = _row_temperatures(rows, settings, device)
+        # per-row temperatures only where they can differ (no division by 1 otherwise)
+        temperature = (None if settings.geometry_temperature is None else torch.tensor(
+            [[_temperature(row, settings)] for row in rows], device=device))
         scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings,
                                  temperature)
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
@@ -219,7 +221,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                 token = _first_valid(row, _ordered(candidates, (scores[r] + noise).cpu()),
                                      tokenizer)
                 if token is None:  # outside top-k / top-p: the unfiltered order
-                    fallback = (logits[r] / temperature[r] + noise).cpu()
+                    fallback = (logits[r] / _temperature(row, settings) + noise).cpu()
                     token = _first_valid(row, _ordered(candidates, fallback), tokenizer)
             if token is None:
                 raise RuntimeError("no vocabulary entry fits the grammar "
@@ -244,13 +246,14 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                    row.category, tokenizer=tokenizer) for row in rows]
 
 
-def _row_temperatures(rows, settings: SampleSettings, device) -> torch.Tensor:
-    """(B, 1) temperatures: settings.geometry_temperature for the rows whose next base
-    token is a coordinate byte (the kind mask lets an id start only with the kind the
-    row expects, so the row's phase decides for every id it may draw)."""
-    geometry = settings.geometry_temperature or settings.temperature
-    return torch.tensor([[geometry if row.stop is None and row.grammar.phase in (ROOT, OFFSET)
-                          else settings.temperature] for row in rows], device=device)
+def _temperature(row, settings: SampleSettings) -> float:
+    """settings.geometry_temperature where the row's next base token is a coordinate byte
+    (the kind mask lets an id start only with the kind the row expects, so the row's phase
+    decides for every id it may draw), else settings.temperature."""
+    if (settings.geometry_temperature is not None and row.stop is None
+            and row.grammar.phase in (ROOT, OFFSET)):
+        return settings.geometry_temperature
+    return settings.temperature
 
 
 def _sync(device):
