@@ -3,8 +3,11 @@
 # seeds 0-499, one augmented copy each) and samples every category during training
 # (SampleMetrics against the val split) and 64 shapes at the end, to be evaluated against
 # held-out seeds with `armesh evaluate --reference procedural:100000:16 --train CACHE`.
-# Sized for <= 2 hours on 2 CPU cores; resumes from the newest last.ckpt of this task.
-# On a GPU: trainer=gpu model=paper (and more steps).
+# The model reads the grammar's state (model.grammar_state: section 8 of
+# experiments/results/procedural_generalize.md, the best of the A/B studies there).
+# Sized for <= 2 hours on 2 CPU cores without bf16 (5,000 steps at about 1.05 s each);
+# resumes from the newest last.ckpt of this task. On a GPU: trainer=gpu model=paper
+# (and more steps).
 defaults:
   - /callbacks@callbacks.sample_metrics: sample_metrics
   - /callbacks@callbacks.sample_at_end: sample_at_end
@@ -12,6 +15,9 @@ defaults:
   - override /model: small
   - override /trainer: cpu
   - override /logger: csv
+
+model:
+  grammar_state: true
 
 task_name: procedural_generalize
 ckpt_path: last
@@ -24,7 +30,7 @@ data:
   context: 2048
   max_tokens: 2048
 trainer:
-  max_steps: 9000
+  max_steps: 5000
   val_check_interval: 1000
   precision: bf16-mixed  # AMX/AVX512-BF16 CPUs: 1.2-1.7x the tokens/s of fp32, same losses
   limit_val_batches: 8

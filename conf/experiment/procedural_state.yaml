@@ -1,10 +1,10 @@
 # @package _global_
-# procedural_generalize with the grammar's state as an input embedding (model.grammar_state:
-# the next token's kind, the triangle and edge labels the split vertex's star still needs,
-# the vertex count). Everything else is procedural_generalize's, so the two compare.
+# Section 8's run of experiments/results/procedural_generalize.md: procedural_generalize
+# (which now reads the grammar's state too) at its former 9,000 steps, kept so that run
+# can be repeated as it was measured.
 defaults:
   - procedural_generalize
 
 task_name: procedural_state
-model:
-  grammar_state: true
+trainer:
+  max_steps: 9000
