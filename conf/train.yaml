@@ -18,6 +18,7 @@ sampling:                # armesh generate / refine's defaults for this model (k
   geometry_temperature: null  # PSC models: the coordinate bytes' temperature (null: temperature)
   top_k: null
   top_p: null
+  keep_eos: false        # true: EOS is never cut by top_k / top_p (the model's stop probability decides)
 
 module:
   _target_: armesh.model.module.ARMeshLM

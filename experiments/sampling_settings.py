@@ -20,7 +20,8 @@ import sys
 from pathlib import Path
 
 FLAGS = {"temperature": "--temperature", "geometry_temperature": "--geometry-temperature",
-         "top_k": "--top-k", "top_p": "--top-p"}
+         "top_k": "--top-k", "top_p": "--top-p", "keep_eos": "--keep-eos"}
+SWITCHES = {"keep_eos"}  # true / false: --flag / --no-flag
 
 
 def parse_setting(text: str) -> dict[str, str]:
@@ -34,6 +35,15 @@ def parse_setting(text: str) -> dict[str, str]:
     return setting
 
 
+def flag_args(key: str, value: str) -> list[str]:
+    """One setting as `armesh generate` options."""
+    if key not in SWITCHES:
+        return [FLAGS[key], value]
+    if value.lower() not in ("true", "false"):
+        raise SystemExit(f"{key}={value}: expected true or false")
+    return [FLAGS[key] if value.lower() == "true" else FLAGS[key].replace("--", "--no-", 1)]
+
+
 def run(cmd: list[str]) -> None:
     print("+", " ".join(cmd), flush=True)
     subprocess.run(cmd, check=True)
@@ -44,7 +54,7 @@ def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     samples, evaluation = out / "samples" / "samples.json", out / "evaluation.json"
     armesh = [sys.executable, "-m", "armesh.cli.main"]
     if not samples.exists():
-        flags = [x for key, value in setting.items() for x in (FLAGS[key], value)]
+        flags = [x for key, value in setting.items() for x in flag_args(key, value)]
         run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n), "--seed",
              str(args.seed), "--no-render", "-q", "-o", str(out / "samples"), *flags])
     if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
@@ -76,7 +86,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, required=True, help="the run's token cache")
     parser.add_argument("--setting", action="append", required=True,
                         help="key=value[,key=value] of temperature, geometry_temperature, "
-                        "top_k, top_p")
+                        "top_k, top_p, keep_eos (true/false)")
     parser.add_argument("-n", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--points", type=int, default=512)

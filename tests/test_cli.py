@@ -171,10 +171,15 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     ckpt = tiny_checkpoint
     samples = tmp_path / "samples"
     code, out, err = run_cli("generate", ckpt, "-n", "3", "--category", "chair", "-o", samples,
-                             "--max-vertices", "12", "--min-vertices", "12", "-q")
+                             "--max-vertices", "12", "--min-vertices", "12", "-q",
+                             "--top-p", "0.9", "--keep-eos")
     assert code == 0, err
     summary = _json.loads((samples / "samples.json").read_text())
     assert [d["vertices"] for d in summary] == [12, 12, 12]
+    from armesh.geometry.psc import PSC
+
+    settings = PSC.load(samples / "sample_002.psc.jsonl").meta["sampling"]["settings"]
+    assert (settings["top_p"], settings["keep_eos"], settings["seed"]) == (0.9, True, 0)
     assert (samples / "contact_sheet.png").exists() and (samples / "sample_000_r050.obj").exists()
     assert [d["viewer"] for d in summary] == [f"sample_00{i}.html" for i in range(3)]
     assert all((samples / d["viewer"]).stat().st_size > 1000 for d in summary)

@@ -238,6 +238,9 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     assert settings_for(info).geometry_temperature == 0.5
     assert settings_for(info, geometry_temperature=0.7).geometry_temperature == 0.7
     assert settings_for(info, top_p=0.7).top_p == 0.7
+    assert settings_for(info).keep_eos is False
+    info.sampling["keep_eos"] = True
+    assert settings_for(info).keep_eos and not settings_for(info, keep_eos=False).keep_eos
 
 
 def test_token_prefix_cuts_to_the_last_complete_split(tokenizer, untrained):
@@ -305,3 +308,31 @@ def test_canonical_sampling_never_draws_a_pair_bpe_would_merge(tokenizer, untrai
     pairs, forced = merge_pairs_inside_splits([s.ids for s in canonical], tokenizer)
     assert pairs == forced < free_pairs
     assert sum(len(s.psc.splits) for s in canonical) > 50
+
+
+def test_keep_eos_lets_the_model_stop_where_top_p_would_cut_eos(tokenizer):
+    """A real network whose head scores every id 0 and EOS -0.5: at a split boundary EOS
+    is the least likely of the allowed ids, under 10% once a few vsids fit, so a 0.9
+    nucleus drops it at every boundary and each shape runs to the budget; with keep_eos
+    EOS keeps its score and the model's stop probability ends shapes."""
+    torch.manual_seed(0)
+    model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, n_layer=1, n_head=2, n_embd=16,
+                          max_seq_len=512, tie_embeddings=False)).eval()
+    model.lm_head = torch.nn.Linear(16, tokenizer.vocab_size)
+    with torch.no_grad():
+        model.lm_head.weight.zero_()
+        model.lm_head.bias.zero_()
+        model.lm_head.bias[tokenizer.eos_id] = -0.5
+
+    def stops(keep_eos):
+        settings = SampleSettings(max_tokens=400, min_vertices=8, batch_size=32, seed=2,
+                                  top_p=0.9, keep_eos=keep_eos)
+        samples = sample(model, tokenizer, 32, settings, category=0, n_categories=4)
+        check(samples, tokenizer)
+        return [s.stop for s in samples]
+
+    assert stops(False).count("eos") == 0
+    assert stops(True).count("eos") >= 8
+    scores = filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]), SampleSettings(top_p=0.5),
+                             keep=0)
+    assert torch.isfinite(scores[0]).tolist() == [True, False, True]

@@ -118,7 +118,7 @@ def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, da
     assert Path(info.cache_dir).name == info.cache_key
     assert info.bound == 0.501  # no augmentation: the unit cube and the fp16 margin
     assert info.sampling == {"temperature": 1.0, "geometry_temperature": None, "top_k": None,
-                             "top_p": 0.9}
+                             "top_p": 0.9, "keep_eos": False}
     model, tokenizer, _ = load_checkpoint(last)
     assert tokenizer.sha256 == info.tokenizer_sha256
     hparams = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]
@@ -306,7 +306,8 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
 
     checkpoint = str(tmp_path / "out" / "checkpoints" / "last.ckpt")
     assert main(["generate", checkpoint, "-n", "2", "-o", str(tmp_path / "gen"),
-                 "--max-tokens", "64", "--no-render", "-q"]) == 0
+                 "--max-tokens", "64", "--no-render", "-q", "--top-p", "0.5",
+                 "--keep-eos"]) == 0
     assert len(list((tmp_path / "gen").glob("sample_*.ids.json"))) == 2
     assert main(["evaluate", str(tmp_path / "gen"), "--reference", "procedural:100000:1",
                  "--no-fid", "--points", "64"]) == 0

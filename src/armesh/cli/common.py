@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 EXIT_BAD_INPUT = 2
 
 
@@ -97,6 +99,9 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
                    "offsets); default: the checkpoint's, else --temperature")
     p.add_argument("--top-k", type=int, help="default: the checkpoint's, else none")
     p.add_argument("--top-p", type=float, help="default: the checkpoint's, else none")
+    p.add_argument("--keep-eos", action=argparse.BooleanOptionalAction, default=None,
+                   help="EOS is never cut by --top-k / --top-p, so the model's own stop "
+                   "probability decides where a shape ends; default: the checkpoint's, else off")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)
     p.add_argument("--any-segmentation", action="store_true",
                    help="PSC models: also draw ids that BPE would have merged with the id "

@@ -44,7 +44,8 @@ def sample_settings(args, info, **overrides):
 
     return settings_for(info, temperature=args.temperature,
                         geometry_temperature=args.geometry_temperature, top_k=args.top_k,
-                        top_p=args.top_p, max_tokens=args.max_tokens, seed=args.seed,
+                        top_p=args.top_p, keep_eos=args.keep_eos,
+                        max_tokens=args.max_tokens, seed=args.seed,
                         batch_size=args.batch_size,
                         canonical=False if args.any_segmentation else None, **overrides)
 

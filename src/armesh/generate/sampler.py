@@ -3,14 +3,15 @@
 Per step, on the device and for the whole batch, the logits of entries whose kinds of
 base tokens cannot follow each sequence's state are masked out (`KindMask`, cached per
 state pattern), temperature (`settings.geometry_temperature` for rows that are at a
-coordinate byte), top-k and top-p are applied, and SHORTLIST independent
-draws are made per sequence. On the host each sequence takes the first draw whose whole
-base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
-the part the kind mask leaves to it). With `settings.canonical` (the default) the draws
-also skip every id that BPE would have merged with the id before it inside a split: the
-model was trained on canonical encodings only, and a sampled non-canonical pair (issue
-10 measured one in 20 adjacent pairs of a model's samples) hands it a context it never
-saw; where only such ids fit, the fallbacks below take one. Independent draws until the
+coordinate byte), top-k and top-p are applied (EOS exempt under `settings.keep_eos`),
+and SHORTLIST independent draws are made per sequence. On the host each sequence takes
+the first draw whose whole base-token expansion the grammar accepts (vsid ranges and
+the triangle-edge rules are the part the kind mask leaves to it). With
+`settings.canonical` (the default) the draws also skip every id that BPE would have
+merged with the id before it inside a split: the model was trained on canonical
+encodings only, and a sampled non-canonical pair (issue 10 measured one in 20 adjacent
+pairs of a model's samples) hands it a context it never saw; where only such ids fit,
+the fallbacks below take one. Independent draws until the
 first valid one are rejection sampling, an exact sample from the model's distribution
 restricted to the valid entries; in the rare case that all draws are invalid, a
 Gumbel-perturbed order over the entries whose first base token fits gives the same
@@ -37,7 +38,8 @@ import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
-from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
+from armesh.generate.samples import (Sample, SampleSettings, filtered_scores, kept_id,
+                                     token_budget)
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
 from armesh.tokens.faces import FaceTokenizer
@@ -68,7 +70,7 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 
 
 # what a checkpoint may set
-SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "top_k", "top_p")
+SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "top_k", "top_p", "keep_eos")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
@@ -161,8 +163,8 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
         if prompt is not None or on_level is not None:
             raise ValueError(f"prompts and levels of detail need a PSC model; this one "
                              f"uses the {tokenizer.kind} tokenizer")
-        return sample_faces(model, tokenizer, n, settings, category, device=device,
-                            progress=progress, timing=timing)
+        return _recorded(sample_faces(model, tokenizer, n, settings, category, device=device,
+                                      progress=progress, timing=timing), settings)
     prompt = [] if prompt is None else [int(t) for t in prompt]
     budget = token_budget(model, settings)
     if len(prompt) + 3 >= budget:
@@ -180,7 +182,14 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
                              start, timing if timing is not None else {}, masks)
         if progress is not None:
             progress.update(len(rows))
-    return out
+    return _recorded(out, settings)
+
+
+def _recorded(samples, settings):
+    """`samples`, each told the settings that drew it (its files record them)."""
+    for made in samples:
+        made.info["settings"] = settings.record()
+    return samples
 
 
 def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level, offset,
@@ -206,7 +215,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         temperature = (None if settings.geometry_temperature is None else torch.tensor(
             [[_temperature(row, settings)] for row in rows], device=device))
         scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings,
-                                 temperature)
+                                 temperature, keep=kept_id(tokenizer, settings))
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
                                   generator=generator).cpu().tolist()
         step = []

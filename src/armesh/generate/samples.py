@@ -20,7 +20,7 @@ from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.psc import PSC
 from armesh.tokens.faces import prefix_count
 
-__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores"]
+__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores", "kept_id"]
 
 
 @dataclass
@@ -32,6 +32,11 @@ class SampleSettings:
     geometry_temperature: float | None = None
     top_k: int | None = None
     top_p: float | None = None
+    # EOS is never cut by top-k / top-p, so the model's own stop probability decides where
+    # a shape ends: a confident model puts most of a split boundary's mass on the next
+    # vsid, and a nucleus that drops a 5% EOS at every boundary runs every shape to the
+    # token budget (issue 10, section 9 of experiments/results/procedural_generalize.md)
+    keep_eos: bool = False
     max_tokens: int | None = None  # model tokens per sequence, BOS included
     max_vertices: int | None = None  # stop a shape once it has this many vertices (PSC)
     min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices (PSC)
@@ -56,6 +61,11 @@ class SampleSettings:
                 raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")
             by_ratio = max(1, round(self.stop_ratio * self.expected_vertices))
             self.max_vertices = min(self.max_vertices or by_ratio, by_ratio)
+
+    def record(self) -> dict:
+        """What decides a sample's draws (filters, stops, seed, bound), for its files."""
+        return {k: v for k, v in vars(self).items() if k not in ("batch_size", "stop_ratio",
+                                                                  "expected_vertices")}
 
 
 @dataclass
@@ -113,15 +123,23 @@ def token_budget(model, settings: SampleSettings) -> int:
     return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
 
 
+def kept_id(tokenizer, settings: SampleSettings) -> int | None:
+    """The id top-k / top-p never cut (`filtered_scores`' keep): EOS under keep_eos."""
+    return tokenizer.eos_id if settings.keep_eos else None
+
+
 def filtered_scores(logits: torch.Tensor, settings: SampleSettings,
-                    temperature: torch.Tensor | None = None) -> torch.Tensor:
+                    temperature: torch.Tensor | None = None,
+                    keep: int | None = None) -> torch.Tensor:
     """(B, V) scores with temperature, top-k and top-p applied (-inf outside);
-    `temperature`, a (B, 1) tensor, replaces settings.temperature row by row."""
+    `temperature`, a (B, 1) tensor, replaces settings.temperature row by row; the id
+    `keep` (EOS under settings.keep_eos) keeps its tempered score through both filters."""
     scores = logits.float()
     if temperature is not None:
         scores = scores / temperature
     elif settings.temperature != 1.0:
         scores = scores / settings.temperature
+    kept = None if keep is None else scores[:, keep].clone()
     if settings.top_k:
         kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]
         scores = scores.masked_fill(scores < kth, float("-inf"))
@@ -130,4 +148,6 @@ def filtered_scores(logits: torch.Tensor, settings: SampleSettings,
         cumulative = torch.softmax(sorted_scores, dim=-1).cumsum(dim=-1)
         drop = cumulative - torch.softmax(sorted_scores, dim=-1) >= settings.top_p
         scores = scores.scatter(-1, order, sorted_scores.masked_fill(drop, float("-inf")))
+    if kept is not None:
+        scores[:, keep] = kept
     return scores
