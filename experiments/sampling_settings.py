@@ -20,7 +20,8 @@ import sys
 from pathlib import Path
 
 FLAGS = {"temperature": "--temperature", "geometry_temperature": "--geometry-temperature",
-         "top_k": "--top-k", "top_p": "--top-p", "keep_eos": "--keep-eos"}
+         "top_k": "--top-k", "top_p": "--top-p", "keep_eos": "--keep-eos",
+         "max_vertices": "--max-vertices"}
 SWITCHES = {"keep_eos"}  # true / false: --flag / --no-flag
 
 
@@ -86,7 +87,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, required=True, help="the run's token cache")
     parser.add_argument("--setting", action="append", required=True,
                         help="key=value[,key=value] of temperature, geometry_temperature, "
-                        "top_k, top_p, keep_eos (true/false)")
+                        "top_k, top_p, keep_eos (true/false), max_vertices")
     parser.add_argument("-n", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--points", type=int, default=512)

@@ -11,12 +11,11 @@ the triangle-edge rules are the part the kind mask leaves to it). With
 merged with the id before it inside a split: the model was trained on canonical
 encodings only, and a sampled non-canonical pair (issue 10 measured one in 20 adjacent
 pairs of a model's samples) hands it a context it never saw; where only such ids fit,
-the fallbacks below take one. Independent draws until the
-first valid one are rejection sampling, an exact sample from the model's distribution
-restricted to the valid entries; in the rare case that all draws are invalid, a
-Gumbel-perturbed order over the entries whose first base token fits gives the same
-distribution exactly. No full-vocabulary grammar mask is paid for (`VocabularyTrie.mask`
-costs ~10 ms).
+the fallbacks below take one. Independent draws until the first valid one are
+rejection sampling, an exact sample from the model's distribution restricted to the
+valid entries; in the rare case that all draws are invalid, a Gumbel-perturbed order
+over the entries whose first base token fits gives the same distribution exactly. No
+full-vocabulary grammar mask is paid for (`VocabularyTrie.mask` costs ~10 ms).
 
 A token is checked against the grammar before it enters the KV cache, and every base
 symbol is itself a vocabulary entry, so a valid continuation always exists and no

@@ -33,9 +33,8 @@ class SampleSettings:
     top_k: int | None = None
     top_p: float | None = None
     # EOS is never cut by top-k / top-p, so the model's own stop probability decides where
-    # a shape ends: a confident model puts most of a split boundary's mass on the next
-    # vsid, and a nucleus that drops a 5% EOS at every boundary runs every shape to the
-    # token budget (issue 10, section 9 of experiments/results/procedural_generalize.md)
+    # a shape ends (a nucleus drops an EOS of a few percent wherever the next vsid is
+    # confident, at every boundary)
     keep_eos: bool = False
     max_tokens: int | None = None  # model tokens per sequence, BOS included
     max_vertices: int | None = None  # stop a shape once it has this many vertices (PSC)
