@@ -333,6 +333,6 @@ def test_keep_eos_lets_the_model_stop_where_top_p_would_cut_eos(tokenizer):
 
     assert stops(False).count("eos") == 0
     assert stops(True).count("eos") >= 8
-    scores = filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]), SampleSettings(top_p=0.5),
-                             keep=0)
+    scores = filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]),
+                             SampleSettings(top_p=0.5, keep_eos=True), eos_id=0)
     assert torch.isfinite(scores[0]).tolist() == [True, False, True]

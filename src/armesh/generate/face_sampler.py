@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from armesh.generate.samples import (Sample, SampleSettings, filtered_scores, kept_id,
-                                     token_budget)
+from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 
 __all__ = ["sample_faces"]
 
@@ -66,7 +65,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, timing):
         masks = np.stack([tokenizer.allowed_mask(row.grammar) if row.stop is None
                           else np.ones(tokenizer.vocab_size, dtype=bool) for row in rows])
         allowed = logits.float().masked_fill(~torch.from_numpy(masks).to(device), float("-inf"))
-        scores = filtered_scores(allowed, settings, keep=kept_id(tokenizer, settings))
+        scores = filtered_scores(allowed, settings, eos_id=tokenizer.eos_id)
         # top-k / top-p may drop every allowed id: fall back to the allowed ones
         empty = ~torch.isfinite(scores).any(dim=-1)
         if empty.any():

@@ -37,8 +37,7 @@ import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
-from armesh.generate.samples import (Sample, SampleSettings, filtered_scores, kept_id,
-                                     token_budget)
+from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
 from armesh.tokens.faces import FaceTokenizer
@@ -186,8 +185,9 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
 
 def _recorded(samples, settings):
     """`samples`, each told the settings that drew it (its files record them)."""
+    record = settings.record()
     for made in samples:
-        made.info["settings"] = settings.record()
+        made.info["settings"] = dict(record)
     return samples
 
 
@@ -214,7 +214,7 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         temperature = (None if settings.geometry_temperature is None else torch.tensor(
             [[_temperature(row, settings)] for row in rows], device=device))
         scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings,
-                                 temperature, keep=kept_id(tokenizer, settings))
+                                 temperature, eos_id=tokenizer.eos_id)
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
                                   generator=generator).cpu().tolist()
         step = []

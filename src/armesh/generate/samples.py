@@ -20,7 +20,7 @@ from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.psc import PSC
 from armesh.tokens.faces import prefix_count
 
-__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores", "kept_id"]
+__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores"]
 
 
 @dataclass
@@ -122,22 +122,18 @@ def token_budget(model, settings: SampleSettings) -> int:
     return min(settings.max_tokens or model.cfg.max_seq_len, model.cfg.max_seq_len)
 
 
-def kept_id(tokenizer, settings: SampleSettings) -> int | None:
-    """The id top-k / top-p never cut (`filtered_scores`' keep): EOS under keep_eos."""
-    return tokenizer.eos_id if settings.keep_eos else None
-
-
 def filtered_scores(logits: torch.Tensor, settings: SampleSettings,
                     temperature: torch.Tensor | None = None,
-                    keep: int | None = None) -> torch.Tensor:
+                    eos_id: int | None = None) -> torch.Tensor:
     """(B, V) scores with temperature, top-k and top-p applied (-inf outside);
-    `temperature`, a (B, 1) tensor, replaces settings.temperature row by row; the id
-    `keep` (EOS under settings.keep_eos) keeps its tempered score through both filters."""
+    `temperature`, a (B, 1) tensor, replaces settings.temperature row by row; under
+    settings.keep_eos, `eos_id` keeps its tempered score through both filters."""
     scores = logits.float()
     if temperature is not None:
         scores = scores / temperature
     elif settings.temperature != 1.0:
         scores = scores / settings.temperature
+    keep = eos_id if settings.keep_eos else None
     kept = None if keep is None else scores[:, keep].clone()
     if settings.top_k:
         kth = torch.topk(scores, min(settings.top_k, scores.shape[-1]), dim=-1).values[:, -1:]

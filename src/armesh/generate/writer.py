@@ -26,8 +26,9 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
     for i, s in enumerate(samples):
         stem = out / f"sample_{i:03d}"
         category = None if s.category is None else category_names[s.category]
-        meta = {**(sampling_meta or {}), "category": category, "stop": s.stop,
-                **({"settings": s.info["settings"]} if "settings" in s.info else {})}
+        meta = {**(sampling_meta or {}), "category": category, "stop": s.stop}
+        if "settings" in s.info:  # drawn by the sampler (reference shapes have none)
+            meta["settings"] = s.info["settings"]
         lod = s.psc.lod if s.psc is not None else s.lod
         if s.psc is not None:
             s.psc.meta["sampling"] = meta
