@@ -14,15 +14,21 @@ figures keep the setting its config fixed before training.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
 from pathlib import Path
 
-FLAGS = {"temperature": "--temperature", "geometry_temperature": "--geometry-temperature",
-         "top_k": "--top-k", "top_p": "--top-p", "keep_eos": "--keep-eos",
-         "max_vertices": "--max-vertices"}
-SWITCHES = {"keep_eos"}  # true / false: --flag / --no-flag
+from armesh.generate.sampler import SAMPLING_DEFAULTS
+from armesh.generate.samples import SampleSettings
+
+# what a checkpoint may set, plus the vertex cap; each is `armesh generate`'s option of
+# the same name (tests/test_sample.py checks that the parser knows every one)
+FLAGS = {key: "--" + key.replace("_", "-") for key in (*SAMPLING_DEFAULTS, "max_vertices")}
+# true / false: --flag / --no-flag
+SWITCHES = {f.name for f in dataclasses.fields(SampleSettings)
+            if f.name in FLAGS and f.type in (bool, "bool")}
 
 
 def parse_setting(text: str) -> dict[str, str]:

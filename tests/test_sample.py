@@ -336,3 +336,31 @@ def test_keep_eos_lets_the_model_stop_where_top_p_would_cut_eos(tokenizer):
     scores = filtered_scores(torch.tensor([[0.0, 0.0, 10.0]]),
                              SampleSettings(top_p=0.5, keep_eos=True), eos_id=0)
     assert torch.isfinite(scores[0]).tolist() == [True, False, True]
+
+
+def test_sampling_keys_agree_across_config_cli_and_study_script():
+    """The checkpoint's sampling keys are listed once (SAMPLING_DEFAULTS): conf/train.yaml
+    sets exactly those, and every key the sampling study varies is a generate option."""
+    import importlib.util
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from armesh.cli.main import build_parser
+    from armesh.generate.sampler import SAMPLING_DEFAULTS
+
+    root = Path(__file__).resolve().parents[1]
+    assert list(OmegaConf.load(root / "conf" / "train.yaml").sampling) == list(SAMPLING_DEFAULTS)
+    spec = importlib.util.spec_from_file_location(
+        "sampling_settings", root / "experiments" / "sampling_settings.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100)}
+    for key in study.FLAGS:
+        text, expected = values.get(key, ("0.5", 0.5))
+        args = build_parser().parse_args(["generate", "model.ckpt", "-o", "out",
+                                          *study.flag_args(key, text)])
+        assert getattr(args, key) == expected, key
+    off = build_parser().parse_args(["generate", "model.ckpt", "-o", "out",
+                                     *study.flag_args("keep_eos", "false")])
+    assert off.keep_eos is False
