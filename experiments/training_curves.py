@@ -58,7 +58,7 @@ def plot(series: dict, out: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path, nargs="+",
                         help="run folders (outputs/<task>/<date>), several for a resumed run")
     parser.add_argument("-o", "--output", type=Path, default=Path("curves.png"))
