@@ -1,14 +1,18 @@
+import importlib.util
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from armesh.tokens.bpe import BPETokenizer
 from armesh.data.procedural import generate
 from armesh.geometry.gslim import encode
 from armesh.model.network import GPT, GPTConfig
-from armesh.generate.sampler import SampleSettings, filtered_scores, sample
+from armesh.cli.main import build_parser
+from armesh.generate.sampler import SAMPLING_DEFAULTS, SampleSettings, filtered_scores, sample
 from armesh.tokens.layout import encode_psc, split_segments
 from armesh.tokens.decode import decode_tokens
 from armesh.tokens.grammar import Grammar
@@ -341,14 +345,6 @@ def test_keep_eos_lets_the_model_stop_where_top_p_would_cut_eos(tokenizer):
 def test_sampling_keys_agree_across_config_cli_and_study_script():
     """The checkpoint's sampling keys are listed once (SAMPLING_DEFAULTS): conf/train.yaml
     sets exactly those, and every key the sampling study varies is a generate option."""
-    import importlib.util
-    from pathlib import Path
-
-    from omegaconf import OmegaConf
-
-    from armesh.cli.main import build_parser
-    from armesh.generate.sampler import SAMPLING_DEFAULTS
-
     root = Path(__file__).resolve().parents[1]
     assert list(OmegaConf.load(root / "conf" / "train.yaml").sampling) == list(SAMPLING_DEFAULTS)
     spec = importlib.util.spec_from_file_location(
