@@ -14,7 +14,6 @@ figures keep the setting its config fixed before training.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import subprocess
 import sys
@@ -26,9 +25,8 @@ from armesh.generate.samples import SampleSettings
 # what a checkpoint may set, plus the vertex cap; each is `armesh generate`'s option of
 # the same name (tests/test_sample.py checks that the parser knows every one)
 FLAGS = {key: "--" + key.replace("_", "-") for key in (*SAMPLING_DEFAULTS, "max_vertices")}
-# true / false: --flag / --no-flag
-SWITCHES = {f.name for f in dataclasses.fields(SampleSettings)
-            if f.name in FLAGS and f.type in (bool, "bool")}
+# true / false: --flag / --no-flag (the settings whose default is a bool)
+SWITCHES = {key for key in FLAGS if isinstance(getattr(SampleSettings(), key), bool)}
 
 
 def parse_setting(text: str) -> dict[str, str]:

@@ -351,12 +351,13 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
         "sampling_settings", root / "experiments" / "sampling_settings.py")
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
+    parser = build_parser()
     values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100)}
     for key in study.FLAGS:
         text, expected = values.get(key, ("0.5", 0.5))
-        args = build_parser().parse_args(["generate", "model.ckpt", "-o", "out",
-                                          *study.flag_args(key, text)])
+        args = parser.parse_args(["generate", "model.ckpt", "-o", "out",
+                                  *study.flag_args(key, text)])
         assert getattr(args, key) == expected, key
-    off = build_parser().parse_args(["generate", "model.ckpt", "-o", "out",
-                                     *study.flag_args("keep_eos", "false")])
+    off = parser.parse_args(["generate", "model.ckpt", "-o", "out",
+                             *study.flag_args("keep_eos", "false")])
     assert off.keep_eos is False
