@@ -2,9 +2,9 @@
 
     python experiments/gpu_check.py [--out experiments/results/gpu_check.md]
 
-1. Every attention backend available on the card ("sdpa_mask", "flex", "varlen") is
-   compared with the fp32 "reference" on a packed bf16 batch: forward outputs and input
-   gradients, max abs error.
+1. Every attention backend available on the card ("segments", "sdpa_mask", "flex",
+   "varlen") is compared with the fp32 "reference" on a packed bf16 batch: forward
+   outputs and input gradients, max abs error.
 2. The paper's model (12 layers x 768, 16,384 vocabulary) trains on packed rows under
    bf16 autocast at the paper's batch (about 60 sequences of ~1k tokens per GPU: 8 rows
    of 8,192 tokens, 8 documents per row), with the "auto" backend, eager and compiled:
@@ -64,7 +64,7 @@ def check_backends(lines, device, context=2048):
         return out.detach().float(), base.transformer.wte.weight.grad.detach().float().clone()
 
     ref_out, ref_grad = run("reference")
-    for backend in ("sdpa_mask", "flex", "varlen"):
+    for backend in ("segments", "sdpa_mask", "flex", "varlen"):
         try:
             out, grad = run(backend)
             lines.append(f"| {backend} | {(out - ref_out).abs().max():.3e} | "

@@ -8,10 +8,14 @@ from armesh.model.network import (  # noqa: E402
     GPT,
     GPTConfig,
     KVCache,
+    attention,
     autocast_context,
     backend_unavailable,
+    build_attention_mask,
     document_segments,
     maybe_compile,
+    resolve_backend,
+    row_segments,
 )
 
 VOCAB = 97
@@ -73,7 +77,7 @@ def test_document_segments_positions():
 # 1. backends agree with the reference
 
 
-@pytest.mark.parametrize("backend", ["sdpa_mask"])
+@pytest.mark.parametrize("backend", ["segments", "sdpa_mask"])
 def test_backend_matches_reference_forward_and_grad(backend):
     idx, doc_ids, _ = packed_batch()
     fast = tiny_model(attention=backend).train()  # dropout is 0, so train() is deterministic
@@ -107,7 +111,7 @@ def test_unpacked_causal_fast_path_matches_reference(backend):
 # 2. packing
 
 
-@pytest.mark.parametrize("backend", ["sdpa_mask", "reference"])
+@pytest.mark.parametrize("backend", ["segments", "sdpa_mask", "reference"])
 def test_packed_documents_equal_documents_alone(backend):
     idx, doc_ids, docs = packed_batch()
     model = tiny_model(attention=backend)
@@ -117,6 +121,24 @@ def test_packed_documents_equal_documents_alone(backend):
             alone = model(tokens[None])[0]
             torch.testing.assert_close(packed[row, start : start + len(tokens)], alone,
                                        atol=ATOL, rtol=1e-4)
+
+
+def test_row_segments_are_the_runs_of_equal_doc_ids():
+    _, doc_ids, _ = packed_batch()
+    starts, _ = document_segments(doc_ids)
+    assert row_segments(starts) == (((0, 5), (5, 14), (14, 17), (17, 24)), ((0, 16), (16, 24)))
+    starts, _ = document_segments(torch.tensor([[4, 4, 4]]))
+    assert row_segments(starts) == (((0, 3),),)
+
+
+def test_segments_attention_matches_reference_and_applies_dropout():
+    _, doc_ids, _ = packed_batch()
+    q, k, v = torch.randn(3, 2, 4, doc_ids.shape[1], 16).unbind(0)  # (B, H, T, D) each
+    segments = build_attention_mask("segments", doc_ids, doc_ids.shape[1], None, "cpu")
+    reference = build_attention_mask("reference", doc_ids, doc_ids.shape[1], None, "cpu")
+    exact = attention(q, k, v, segments)
+    torch.testing.assert_close(exact, attention(q, k, v, reference), atol=ATOL, rtol=1e-4)
+    assert not torch.allclose(attention(q, k, v, segments, dropout_p=0.5), exact)
 
 
 def test_explicit_positions_override_document_positions():
@@ -276,7 +298,8 @@ def test_unavailable_backends_raise_clear_error(backend, needs):
     assert backend_unavailable(backend, torch.device("cpu"), torch.float32) is not None
 
 
-def test_auto_is_sdpa_on_cpu_and_helpers():
+def test_auto_is_segments_on_cpu_and_helpers():
+    assert resolve_backend("auto", torch.device("cpu"), torch.float32) == "segments"
     model = tiny_model(attention="auto")
     ref = tiny_model(attention="reference")
     idx, doc_ids, _ = packed_batch()

@@ -12,7 +12,8 @@ One readable file, in the manner of nanoGPT. What is particular to ARMesh:
 - The constrained decoder backtracks, so the KV cache is a preallocated buffer with a
   length that can be rolled back (`KVCache.truncate`).
 - There is one attention function, `attention()`, whose backend is picked at run time:
-  "sdpa_mask" (dense mask + PyTorch SDPA; works everywhere, the CPU path), "flex"
+  "segments" (one causal SDPA call per document; works everywhere, the CPU path),
+  "sdpa_mask" (one SDPA call over the row with a dense document mask), "flex"
   (FlexAttention with a document block mask, CUDA), "varlen" (flash varlen kernels over
   the flattened batch, CUDA) and "reference" (plain fp32 softmax attention, for tests).
 
@@ -32,7 +33,7 @@ import torch.nn.functional as F
 
 from armesh.tokens.state import N_STATE, STATE_SIZES
 
-BACKENDS = ("auto", "sdpa_mask", "flex", "varlen", "reference")
+BACKENDS = ("auto", "segments", "sdpa_mask", "flex", "varlen", "reference")
 
 
 # -----------------------------------------------------------------------------
@@ -127,7 +128,7 @@ def _flex_attention():
 def backend_unavailable(backend: str, device: torch.device, dtype: torch.dtype) -> str | None:
     """Why `backend` cannot run on this device and dtype, or None when it can."""
     device = torch.device(device)
-    if backend in ("sdpa_mask", "reference"):
+    if backend in ("segments", "sdpa_mask", "reference"):
         return None
     if backend == "flex":
         if device.type != "cuda":
@@ -157,7 +158,7 @@ def resolve_backend(name: str, device: torch.device, dtype: torch.dtype) -> str:
         for candidate in ("varlen", "flex"):
             if backend_unavailable(candidate, device, dtype) is None:
                 return candidate
-        return "sdpa_mask"
+        return "segments"
     why = backend_unavailable(name, device, dtype)
     if why is not None:
         raise RuntimeError(why)
@@ -173,6 +174,7 @@ class AttentionMask:
     - dense: (B or 1, 1, Tq, Tk) bool, True where the query may see the key (None with
       is_causal False means "see every key": one new token against a KV cache);
     - block_mask: a FlexAttention BlockMask;
+    - segments: per row, the (start, end) columns of each document;
     - cu_seqlens / max_seqlen: document boundaries in the flattened (B*T) batch.
     """
 
@@ -180,6 +182,7 @@ class AttentionMask:
     is_causal: bool = False
     dense: torch.Tensor | None = None
     block_mask: Any = None
+    segments: tuple[tuple[tuple[int, int], ...], ...] = ()
     cu_seqlens: torch.Tensor | None = None
     max_seqlen: int = 0
 
@@ -205,7 +208,7 @@ def build_attention_mask(
     """Describe the attention pattern of one forward call for `backend`."""
     if cache_len is not None:
         # Generation: one document per row, T new queries against cache_len + T keys.
-        # flex and varlen gain nothing on these tiny shapes, so they fall back to SDPA.
+        # The other backends gain nothing on these tiny shapes, so they fall back to SDPA.
         name = "reference" if backend == "reference" else "sdpa_mask"
         if T == 1:
             return AttentionMask(name)  # the newest token sees the whole cache
@@ -220,6 +223,9 @@ def build_attention_mask(
         return AttentionMask(name, is_causal=True)
 
     starts, _ = document_segments(doc_ids)
+    if backend == "segments":
+        return AttentionMask("segments", segments=row_segments(starts))
+
     if backend in ("sdpa_mask", "reference"):
         seg = starts.cumsum(dim=1)  # (B, T) document number within the row
         same_doc = seg[:, :, None] == seg[:, None, :]  # (B, T, T)
@@ -252,14 +258,37 @@ def build_attention_mask(
     raise ValueError(f"unknown attention backend {backend!r}")
 
 
+def row_segments(starts: torch.Tensor) -> tuple[tuple[tuple[int, int], ...], ...]:
+    """Per row of `starts` (B, T) bool, the (start, end) columns of its documents."""
+    T = starts.shape[1]
+    rows = []
+    for row in starts.cpu().tolist():  # one host sync per forward, shared by every layer
+        cols = [t for t, is_start in enumerate(row) if is_start] + [T]
+        rows.append(tuple(zip(cols[:-1], cols[1:])))
+    return tuple(rows)
+
+
 def attention(
     q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: AttentionMask, dropout_p: float = 0.0
 ) -> torch.Tensor:
     """Scaled dot-product attention with the backend named in `mask`.
 
     q: (B, H, Tq, D), k and v: (B, H, Tk, D) -> (B, H, Tq, D). Attention dropout is
-    applied by "sdpa_mask" and "reference" only (the varlen kernels here take none).
+    applied by "segments", "sdpa_mask" and "reference" only (the varlen kernels here take
+    none).
     """
+    if mask.backend == "segments":
+        # A dense document mask makes SDPA score every query against every key of the
+        # row (a 2,048-token row of ~600-token documents: about 8x the needed work, 65%
+        # of a CPU training step); per document, causal SDPA skips the masked blocks.
+        rows = []
+        for b, segments in enumerate(mask.segments):
+            parts = [F.scaled_dot_product_attention(
+                q[b:b + 1, :, s:e], k[b:b + 1, :, s:e], v[b:b + 1, :, s:e],
+                is_causal=True, dropout_p=dropout_p) for s, e in segments]
+            rows.append(parts[0] if len(parts) == 1 else torch.cat(parts, dim=2))
+        return rows[0] if len(rows) == 1 else torch.cat(rows, dim=0)
+
     if mask.backend == "sdpa_mask":
         return F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask.dense, is_causal=mask.is_causal, dropout_p=dropout_p
