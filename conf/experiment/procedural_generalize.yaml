@@ -1,13 +1,13 @@
 # @package _global_
-# Does the model make NEW furniture? Trains on 2,000 procedural shapes (500 per category,
-# seeds 0-499, one augmented copy each) and samples every category during training
+# Does the model make NEW furniture? Trains on 4,000 procedural shapes (1,000 per category,
+# seeds 0-999, one augmented copy each) and samples every category during training
 # (SampleMetrics against the val split) and 64 shapes at the end, to be evaluated against
 # held-out seeds with `armesh evaluate --reference procedural:100000:16 --train CACHE`.
 # The model reads the grammar's state (model.grammar_state: section 8 of
 # experiments/results/procedural_generalize.md, the best of the A/B studies there).
-# Sized for <= 2 hours on 2 CPU cores without bf16 (5,000 steps at about 1.05 s each);
-# resumes from the newest last.ckpt of this task. On a GPU: trainer=gpu model=paper
-# (and more steps).
+# 9,000 steps: 1 h 33 min on a 2-core bf16 CPU (section 11: 0.5-0.8 s per step with the
+# per-document CPU attention); resumes from the newest last.ckpt of this task.
+# On a GPU: trainer=gpu model=paper (and more steps).
 defaults:
   - /callbacks@callbacks.sample_metrics: sample_metrics
   - /callbacks@callbacks.sample_at_end: sample_at_end
@@ -23,14 +23,14 @@ task_name: procedural_generalize
 ckpt_path: last
 data:
   source:
-    n_per_category: 500
+    n_per_category: 1000
     seed: 0
   n_augment: 1
   vocab_size: 2048
   context: 2048
   max_tokens: 2048
 trainer:
-  max_steps: 5000
+  max_steps: 9000
   val_check_interval: 1000
   precision: bf16-mixed  # AMX/AVX512-BF16 CPUs: 1.2-1.7x the tokens/s of fp32, same losses
   limit_val_batches: 8

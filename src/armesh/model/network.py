@@ -260,12 +260,11 @@ def build_attention_mask(
 
 def row_segments(starts: torch.Tensor) -> tuple[tuple[tuple[int, int], ...], ...]:
     """Per row of `starts` (B, T) bool, the (start, end) columns of its documents."""
-    T = starts.shape[1]
-    rows = []
-    for row in starts.cpu().tolist():  # one host sync per forward, shared by every layer
-        cols = [t for t, is_start in enumerate(row) if is_start] + [T]
-        rows.append(tuple(zip(cols[:-1], cols[1:])))
-    return tuple(rows)
+    B, T = starts.shape
+    firsts = [[] for _ in range(B)]
+    for b, t in starts.nonzero().tolist():  # one host sync per forward, shared by every layer
+        firsts[b].append(t)
+    return tuple(tuple(zip(cols, cols[1:] + [T])) for cols in firsts)
 
 
 def attention(
