@@ -26,7 +26,8 @@ from armesh.generate.samples import SampleSettings
 # the same name (tests/test_sample.py checks that the parser knows every one)
 FLAGS = {key: "--" + key.replace("_", "-") for key in (*SAMPLING_DEFAULTS, "max_vertices")}
 # true / false: --flag / --no-flag (the settings whose default is a bool)
-SWITCHES = {key for key in FLAGS if isinstance(getattr(SampleSettings(), key), bool)}
+_DEFAULTS = SampleSettings()
+SWITCHES = {key for key in FLAGS if isinstance(getattr(_DEFAULTS, key), bool)}
 
 
 def parse_setting(text: str) -> dict[str, str]:
