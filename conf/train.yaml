@@ -16,6 +16,8 @@ compile: false
 sampling:                # armesh generate / refine's defaults for this model (kept in its checkpoints)
   temperature: 1.0
   geometry_temperature: null  # PSC models: the coordinate bytes' temperature (null: temperature)
+  coarse_temperature: null    # PSC models: every id's temperature while the shape has
+  coarse_vertices: 0          # fewer than coarse_vertices vertices (null: the above)
   top_k: null
   top_p: null
   keep_eos: false        # true: EOS is never cut by top_k / top_p (the model's stop probability decides)

@@ -114,6 +114,32 @@ def test_geometry_temperature_cools_only_the_coordinate_bytes(tokenizer, untrain
         SampleSettings(geometry_temperature=0)
 
 
+def test_coarse_temperature_cools_only_the_coarse_levels(tokenizer, untrained):
+    """Near zero below 3 vertices, the root and the first two splits are the model's
+    argmax given the category (the same across seeds) while the finer splits still vary;
+    coarse_vertices=0 leaves every draw as it was."""
+    def run(seed, **coarse):
+        settings = SampleSettings(max_tokens=160, min_vertices=6, batch_size=8, seed=seed,
+                                  **coarse)
+        samples = sample(untrained, tokenizer, 8, settings, category=1, n_categories=4)
+        check(samples, tokenizer)
+        return samples
+
+    cold = run(0, coarse_temperature=1e-6, coarse_vertices=3) + run(
+        1, coarse_temperature=1e-6, coarse_vertices=3)
+    assert all(len(s.psc.splits) >= 5 for s in cold)
+    assert len({(s.psc.root, *s.psc.splits[:2]) for s in cold}) == 1
+    assert len({tuple(s.psc.splits[2:5]) for s in cold}) > len(cold) // 2
+    warm = run(0)
+    assert len({(s.psc.root, *s.psc.splits[:2]) for s in warm}) > 1
+    off = run(0, coarse_temperature=1e-6, coarse_vertices=0)
+    assert [s.ids for s in off] == [s.ids for s in warm]
+    with pytest.raises(ValueError, match="coarse_temperature"):
+        SampleSettings(coarse_temperature=0)
+    with pytest.raises(ValueError, match="coarse_vertices"):
+        SampleSettings(coarse_vertices=-1)
+
+
 def test_bad_arguments(tokenizer, untrained):
     with pytest.raises(ValueError, match="category"):
         sample(untrained, tokenizer, 1, category=9, n_categories=4)
@@ -241,6 +267,9 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     info.sampling["geometry_temperature"] = 0.5
     assert settings_for(info).geometry_temperature == 0.5
     assert settings_for(info, geometry_temperature=0.7).geometry_temperature == 0.7
+    info.sampling.update(coarse_temperature=0.5, coarse_vertices=24)
+    coarse = settings_for(info, coarse_vertices=12)
+    assert (coarse.coarse_temperature, coarse.coarse_vertices) == (0.5, 12)
     assert settings_for(info, top_p=0.7).top_p == 0.7
     assert settings_for(info).keep_eos is False
     info.sampling["keep_eos"] = True
@@ -352,7 +381,8 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
     parser = build_parser()
-    values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100)}
+    values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100),
+              "coarse_vertices": ("24", 24)}
     for key in study.FLAGS:
         text, expected = values.get(key, ("0.5", 0.5))
         args = parser.parse_args(["generate", "model.ckpt", "-o", "out",

@@ -117,7 +117,8 @@ def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, da
     assert info.model["vocab_size"] == info.tokenizer().vocab_size
     assert Path(info.cache_dir).name == info.cache_key
     assert info.bound == 0.501  # no augmentation: the unit cube and the fp16 margin
-    assert info.sampling == {"temperature": 1.0, "geometry_temperature": None, "top_k": None,
+    assert info.sampling == {"temperature": 1.0, "geometry_temperature": None,
+                             "coarse_temperature": None, "coarse_vertices": 0, "top_k": None,
                              "top_p": 0.9, "keep_eos": False}
     model, tokenizer, _ = load_checkpoint(last)
     assert tokenizer.sha256 == info.tokenizer_sha256

@@ -97,6 +97,11 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--geometry-temperature", type=float,
                    help="PSC models: the temperature of the coordinate bytes (root and "
                    "offsets); default: the checkpoint's, else --temperature")
+    p.add_argument("--coarse-temperature", type=float,
+                   help="PSC models: the temperature of every id drawn while the shape has "
+                   "fewer than --coarse-vertices vertices; default: the checkpoint's, else none")
+    p.add_argument("--coarse-vertices", type=int,
+                   help="PSC models: see --coarse-temperature; default: the checkpoint's, else 0")
     p.add_argument("--top-k", type=int, help="default: the checkpoint's, else none")
     p.add_argument("--top-p", type=float, help="default: the checkpoint's, else none")
     p.add_argument("--keep-eos", action=argparse.BooleanOptionalAction, default=None,

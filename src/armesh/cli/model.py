@@ -43,7 +43,9 @@ def sample_settings(args, info, **overrides):
     from armesh.generate.sampler import settings_for
 
     return settings_for(info, temperature=args.temperature,
-                        geometry_temperature=args.geometry_temperature, top_k=args.top_k,
+                        geometry_temperature=args.geometry_temperature,
+                        coarse_temperature=args.coarse_temperature,
+                        coarse_vertices=args.coarse_vertices, top_k=args.top_k,
                         top_p=args.top_p, keep_eos=args.keep_eos,
                         max_tokens=args.max_tokens, seed=args.seed,
                         batch_size=args.batch_size,

@@ -2,10 +2,10 @@
 
 Per step, on the device and for the whole batch, the logits of entries whose kinds of
 base tokens cannot follow each sequence's state are masked out (`KindMask`, cached per
-state pattern), temperature (`settings.geometry_temperature` for rows that are at a
-coordinate byte), top-k and top-p are applied (EOS exempt under `settings.keep_eos`),
-and SHORTLIST independent draws are made per sequence. On the host each sequence takes
-the first draw whose whole base-token expansion the grammar accepts (vsid ranges and
+state pattern), temperature (`settings.coarse_temperature` for rows whose shape is still
+coarse, `settings.geometry_temperature` for rows that are at a coordinate byte), top-k
+and top-p are applied (EOS exempt under `settings.keep_eos`), and SHORTLIST independent
+draws are made per sequence. On the host each sequence takes the first draw whose whole base-token expansion the grammar accepts (vsid ranges and
 the triangle-edge rules are the part the kind mask leaves to it). With
 `settings.canonical` (the default) the draws also skip every id that BPE would have
 merged with the id before it inside a split: the model was trained on canonical
@@ -68,7 +68,8 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 
 
 # what a checkpoint may set
-SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "top_k", "top_p", "keep_eos")
+SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "coarse_temperature",
+                     "coarse_vertices", "top_k", "top_p", "keep_eos")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
@@ -211,8 +212,8 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
         # only the draws travel to the host
         logits = logits.float().masked_fill(~masks.rows(rows), float("-inf"))
         # per-row temperatures only where they can differ (no division by 1 otherwise)
-        temperature = (None if settings.geometry_temperature is None else torch.tensor(
-            [[_temperature(row, settings)] for row in rows], device=device))
+        temperature = (torch.tensor([[_temperature(row, settings)] for row in rows],
+                                    device=device) if _per_row(settings) else None)
         scores = filtered_scores(masks.canonical(logits, rows, tokenizer), settings,
                                  temperature, eos_id=tokenizer.eos_id)
         draws = torch.multinomial(torch.softmax(scores, dim=-1), SHORTLIST, replacement=True,
@@ -254,11 +255,24 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
                    row.category, tokenizer=tokenizer) for row in rows]
 
 
+def _per_row(settings: SampleSettings) -> bool:
+    """Whether rows of one batch can be drawn at different temperatures."""
+    return (settings.geometry_temperature is not None
+            or (settings.coarse_temperature is not None and settings.coarse_vertices > 0))
+
+
 def _temperature(row, settings: SampleSettings) -> float:
-    """settings.geometry_temperature where the row's next base token is a coordinate byte
-    (the kind mask lets an id start only with the kind the row expects, so the row's phase
-    decides for every id it may draw), else settings.temperature."""
-    if (settings.geometry_temperature is not None and row.stop is None
+    """settings.coarse_temperature while the row's shape has fewer than
+    settings.coarse_vertices vertices; else settings.geometry_temperature where the row's
+    next base token is a coordinate byte (the kind mask lets an id start only with the
+    kind the row expects, so the row's phase decides for every id it may draw); else
+    settings.temperature."""
+    if row.stop is not None:
+        return settings.temperature
+    if (settings.coarse_temperature is not None
+            and row.grammar.n_vertices < settings.coarse_vertices):
+        return settings.coarse_temperature
+    if (settings.geometry_temperature is not None
             and row.grammar.phase in (ROOT, OFFSET)):
         return settings.geometry_temperature
     return settings.temperature

@@ -30,6 +30,11 @@ class SampleSettings:
     # an offset's) comes next, None: `temperature`; ids drawn at a vsid or a label keep
     # `temperature`, even where BPE merged offset bytes into them
     geometry_temperature: float | None = None
+    # PSC models: the temperature of every id drawn while the shape has fewer than
+    # `coarse_vertices` vertices (the coarse levels, which place the parts: a wrong early
+    # split is never undone), over `temperature` and `geometry_temperature`
+    coarse_temperature: float | None = None
+    coarse_vertices: int = 0
     top_k: int | None = None
     top_p: float | None = None
     # EOS is never cut by top-k / top-p, so the model's own stop probability decides where
@@ -53,6 +58,10 @@ class SampleSettings:
             raise ValueError("temperature must be > 0")
         if self.geometry_temperature is not None and self.geometry_temperature <= 0:
             raise ValueError("geometry_temperature must be > 0")
+        if self.coarse_temperature is not None and self.coarse_temperature <= 0:
+            raise ValueError("coarse_temperature must be > 0")
+        if self.coarse_vertices < 0:
+            raise ValueError("coarse_vertices must be >= 0")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
         if self.stop_ratio is not None:
