@@ -5,8 +5,9 @@ base tokens cannot follow each sequence's state are masked out (`KindMask`, cach
 state pattern), temperature (`settings.coarse_temperature` for rows whose shape is still
 coarse, `settings.geometry_temperature` for rows that are at a coordinate byte), top-k
 and top-p are applied (EOS exempt under `settings.keep_eos`), and SHORTLIST independent
-draws are made per sequence. On the host each sequence takes the first draw whose whole base-token expansion the grammar accepts (vsid ranges and
-the triangle-edge rules are the part the kind mask leaves to it). With
+draws are made per sequence. On the host each sequence takes the first draw whose whole
+base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
+the part the kind mask leaves to it). With
 `settings.canonical` (the default) the draws also skip every id that BPE would have
 merged with the id before it inside a split: the model was trained on canonical
 encodings only, and a sampled non-canonical pair (issue 10 measured one in 20 adjacent
