@@ -45,3 +45,7 @@ callbacks:
     n_samples: 64
 sampling:
   top_p: 0.9             # fixed before the run (the demo's setting), never tuned on held-out shapes
+  # cooler draws until the shape has 24 vertices: chosen on the VAL split, never on the
+  # held-out shapes (section 12 of experiments/results/procedural_generalize.md)
+  coarse_temperature: 0.5
+  coarse_vertices: 24

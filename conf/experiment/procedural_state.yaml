@@ -1,7 +1,8 @@
 # @package _global_
 # Section 8's run of experiments/results/procedural_generalize.md: procedural_generalize
 # (which now reads the grammar's state too) on its former 2,000 shapes (500 per
-# category), 9,000 steps, kept so that run can be repeated as it was measured.
+# category), 9,000 steps, kept so that run can be repeated as it was measured (its
+# samples were drawn with top-p 0.9 alone).
 defaults:
   - procedural_generalize
 
@@ -11,3 +12,6 @@ data:
     n_per_category: 500
 trainer:
   max_steps: 9000
+sampling:
+  coarse_temperature: null
+  coarse_vertices: 0
