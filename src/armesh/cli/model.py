@@ -40,14 +40,11 @@ def cmd_preprocess(args):
 
 def sample_settings(args, info, **overrides):
     """The sampling options of `add_sampling_options` over the checkpoint's defaults."""
-    from armesh.generate.sampler import settings_for
+    from armesh.generate.sampler import SAMPLING_DEFAULTS, settings_for
 
-    return settings_for(info, temperature=args.temperature,
-                        geometry_temperature=args.geometry_temperature,
-                        coarse_temperature=args.coarse_temperature,
-                        coarse_vertices=args.coarse_vertices, top_k=args.top_k,
-                        top_p=args.top_p, keep_eos=args.keep_eos,
-                        max_tokens=args.max_tokens, seed=args.seed,
+    # every key a checkpoint may set has an option of the same name
+    given = {key: getattr(args, key) for key in SAMPLING_DEFAULTS}
+    return settings_for(info, **given, max_tokens=args.max_tokens, seed=args.seed,
                         batch_size=args.batch_size,
                         canonical=False if args.any_segmentation else None, **overrides)
 
