@@ -6,9 +6,11 @@ against the cache's val split with novelty against its train split.
         --setting top_p=0.9 --setting temperature=0.7,top_p=0.9 --setting top_k=5
 
 Writes DIR/<setting>/ (samples and evaluation) and DIR/sampling_settings.md (one row
-per setting at 100% of the splits). A rerun keeps the samples and evaluations already
-written (a cut-off run goes on where it stopped). An analysis: the run's reported
-figures keep the setting its config fixed before training.
+per setting at 100% of the splits). The val shapes' distances to the training shapes
+are the same for every setting: they are computed once, into DIR/novelty_cache. A
+rerun keeps the samples and evaluations already written (a cut-off run goes on where
+it stopped). An analysis: the run's reported figures keep the setting its config fixed
+before training.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
         run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
              "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-             "-o", str(out)])
+             "--novelty-cache", str(args.output / "novelty_cache"), "-o", str(out)])
     result = json.loads(evaluation.read_text())
     rows = json.loads(samples.read_text())
     result["budget_pct"] = 100 * sum(r["stop"] == "budget" for r in rows) / len(rows)

@@ -232,5 +232,14 @@ def test_generate_every_category_and_evaluate_novelty(tmp_path, tiny_checkpoint)
     assert all("#" in d["nearest"] for d in shares["per_sample"])  # cache names: shape#copy
     assert "## Novelty" in (samples / "evaluation.md").read_text()
     assert (samples / "novelty.png").exists() and (samples / "nearest_training.png").exists()
+    kept = tmp_path / "kept"  # the baseline kept on disk gives the same figures
+    for _ in range(2):
+        code, out, err = run_cli("evaluate", samples, "--reference", "procedural:5000:1",
+                                 "--train", cache, "--no-fid", "--points", "256", "--ratios",
+                                 "1", "--novelty-cache", kept, "-o", tmp_path / "again")
+        assert code == 0, err
+        again = _json.loads((tmp_path / "again" / "evaluation.json").read_text())["novelty"]
+        assert again == novelty
+    assert len(list(kept.glob("nearest-*.npy"))) == len(novelty)  # one per training set
     code, _, err = run_cli("evaluate", samples, "--reference", "procedural:x", "--no-fid")
     assert code == 2 and "procedural:SEED:N" in err and "Traceback" not in err

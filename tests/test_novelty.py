@@ -5,7 +5,8 @@ import pytest
 
 from armesh.data.sources import procedural
 from armesh.eval.metrics import sample_point_clouds
-from armesh.eval.novelty import histogram_image, novelty, share_rows
+from armesh.eval import novelty as novelty_module
+from armesh.eval.novelty import histogram_image, nearest_distances, novelty, share_rows
 from armesh.eval.shapesets import ShapeSetError, load_shapes
 
 
@@ -36,6 +37,32 @@ def test_far_shapes_are_neither(sets):
     far = sets["new"] * 3.0 + 5.0  # far from every training shape
     nov = novelty(far, sets["heldout"], sets["train"])
     assert nov.near_pct == 0 and nov.copies_pct == 0
+
+
+def test_nearest_distances_are_kept_by_content(sets, tmp_path, monkeypatch):
+    heldout, train = sets["heldout"], sets["train"]
+    fresh = nearest_distances(heldout, train)
+    assert np.array_equal(nearest_distances(heldout, train, tmp_path), fresh)
+    assert len(list(tmp_path.glob("nearest-*.npy"))) == 1
+    computed = []
+    real = novelty_module.chamfer_matrix
+    monkeypatch.setattr(novelty_module, "chamfer_matrix",
+                        lambda *a, **k: computed.append(len(a[0])) or real(*a, **k))
+    assert np.array_equal(nearest_distances(heldout, train, tmp_path), fresh)
+    assert computed == []  # read back, not recomputed
+    moved = train.copy()
+    moved[0, 0, 0] += 1e-3  # one coordinate of one training cloud: a new key
+    nearest_distances(heldout, moved, tmp_path)
+    assert computed == [len(heldout)] and len(list(tmp_path.glob("nearest-*.npy"))) == 2
+    for path in tmp_path.glob("nearest-*.npy"):
+        path.write_bytes(b"not an array")  # a damaged file is recomputed and replaced
+    assert np.array_equal(nearest_distances(heldout, train, tmp_path), fresh)
+    assert np.array_equal(nearest_distances(heldout, train, tmp_path), fresh)
+    assert len(computed) == 2
+    kept = novelty(sets["new"], heldout, train, cache_dir=tmp_path)
+    plain = novelty(sets["new"], heldout, train)
+    assert np.array_equal(kept.heldout_distance, plain.heldout_distance)
+    assert kept.near_threshold == plain.near_threshold
 
 
 def test_share_rows_pool_and_split_by_category(sets):

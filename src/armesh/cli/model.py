@@ -76,7 +76,8 @@ def cmd_evaluate(args):
 
     lines = write_report(args.samples, args.reference, args.output,
                          ratios=parse_ratios(args.ratios), points=args.points,
-                         fid=not args.no_fid, train=args.train)
+                         fid=not args.no_fid, train=args.train,
+                         novelty_cache=args.novelty_cache)
     print("\n".join(lines))
 
 
@@ -114,6 +115,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--train", metavar="DATA",
                    help="the training shapes (as --reference; a cache's train split): adds "
                    "novelty, each sample's distance to its nearest training shape")
+    p.add_argument("--novelty-cache", metavar="DIR",
+                   help="keep the held-out shapes' distances to the training shapes here, "
+                   "by content: evaluating more samples against the same sets reuses them")
     p.add_argument("--ratios", default="0.1,0.2,0.5,1.0")
     p.add_argument("--points", type=int, default=2048)
     p.add_argument("--no-fid", action="store_true")

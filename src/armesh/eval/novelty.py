@@ -8,12 +8,14 @@ memorizes gives about 100% copies, one that generalizes about 10%)."""
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from armesh.eval.metrics import chamfer_matrix
+from armesh.geometry.io import atomic_write
 
 DISTANCE_FLOOR = 1e-6  # Chamfer (squared) below this is a copy up to fp16 rounding
 NEAR_PERCENTILE = 50
@@ -45,10 +47,44 @@ class Novelty:
                 "n_heldout": len(self.heldout_distance)}
 
 
-def novelty(sample_clouds, heldout_clouds, train_clouds) -> Novelty:
-    """Distances to the nearest training cloud, for samples and held-out shapes."""
+def clouds_digest(*cloud_sets) -> str:
+    """A hex key for lists of point clouds: it changes with any coordinate, size or order."""
+    digest = hashlib.sha256(b"armesh-nearest-v1")
+    for clouds in cloud_sets:
+        digest.update(f"set {len(clouds)}".encode())
+        for cloud in clouds:
+            cloud = np.ascontiguousarray(np.asarray(cloud))
+            digest.update(f"{cloud.dtype.str}{cloud.shape}".encode())
+            digest.update(cloud.tobytes())
+    return digest.hexdigest()[:32]
+
+
+def nearest_distances(clouds, train_clouds, cache_dir=None) -> np.ndarray:
+    """Per cloud, the Chamfer distance to its nearest training cloud. With `cache_dir` the
+    result is kept there under a key of both cloud sets' contents: the held-out baseline
+    is the same for every set of samples evaluated against one training set, and it is
+    most of the work (214 val shapes against 11k training clouds: about 15 minutes)."""
+    if cache_dir is None:
+        return chamfer_matrix(clouds, train_clouds).numpy().min(axis=1)
+    path = Path(cache_dir) / f"nearest-{clouds_digest(clouds, train_clouds)}.npy"
+    if path.exists():
+        try:
+            cached = np.load(path)
+            if cached.shape == (len(clouds),):
+                return cached
+        except (OSError, ValueError):
+            pass  # a damaged cache file is recomputed and replaced
+    distances = chamfer_matrix(clouds, train_clouds).numpy().min(axis=1)
+    with atomic_write(path, "wb") as handle:
+        np.save(handle, distances)
+    return distances
+
+
+def novelty(sample_clouds, heldout_clouds, train_clouds, *, cache_dir=None) -> Novelty:
+    """Distances to the nearest training cloud, for samples and held-out shapes (the
+    held-out ones kept in `cache_dir`, if given: see `nearest_distances`)."""
     d_s = chamfer_matrix(sample_clouds, train_clouds).numpy()
-    d_h = chamfer_matrix(heldout_clouds, train_clouds).numpy().min(axis=1)
+    d_h = nearest_distances(heldout_clouds, train_clouds, cache_dir)
     return Novelty(d_s.min(axis=1), d_s.argmin(axis=1), d_h,
                    float(np.percentile(d_h, NEAR_PERCENTILE)),
                    float(np.percentile(d_h, COPY_PERCENTILE)))
@@ -117,10 +153,12 @@ def share_rows(nov: Novelty, categories) -> list[dict]:
              "median_x1e3": float(np.median(d[keep]) * 1e3)} for name, keep in groups]
 
 
-def novelty_section(pscs, references, train_spec, out, *, points: int = 2048):
+def novelty_section(pscs, references, train_spec, out, *, points: int = 2048,
+                    cache_dir=None):
     """Markdown lines and JSON of the samples' novelty against the training shapes of
     `train_spec` (a shape set, see `armesh.eval.shapesets`), with the references as the
-    held-out baseline; writes `novelty.png` and `nearest_training.png` into `out`."""
+    held-out baseline (kept in `cache_dir`, if given); writes `novelty.png` and
+    `nearest_training.png` into `out`."""
     from armesh.eval.metrics import sample_point_clouds
     from armesh.eval.render import save_png
     from armesh.eval.shapesets import is_cache, load_shapes
@@ -133,13 +171,15 @@ def novelty_section(pscs, references, train_spec, out, *, points: int = 2048):
     sample_clouds = clouds_of([p.lod() for p in pscs])
     heldout_clouds = clouds_of([r.complex for r in references])
     train_clouds = clouds_of([s.complex for s in originals])
-    sets = {"training shapes": (originals, novelty(sample_clouds, heldout_clouds, train_clouds))}
+    sets = {"training shapes": (originals, novelty(sample_clouds, heldout_clouds, train_clouds,
+                                                   cache_dir=cache_dir))}
     if is_cache(train_spec):  # augmented copies too: a copy of a copy is a copy
         everything = load_shapes(train_spec, "train")
         if len(everything) > len(originals):
             clouds = clouds_of([s.complex for s in everything])
             sets["every training sequence"] = (everything,
-                                               novelty(sample_clouds, heldout_clouds, clouds))
+                                               novelty(sample_clouds, heldout_clouds, clouds,
+                                                       cache_dir=cache_dir))
     categories = [sample_category(p) for p in pscs]
     lines = ["## Novelty (full samples, Chamfer to the nearest training shape)", "",
              f"Held-out baseline: the {len(references)} references. A sample is near the data "

@@ -91,9 +91,11 @@ def _relative(path: Path, start: Path) -> str:
 
 
 def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0),
-                 points: int = 2048, fid: bool = True, train=None) -> list[str]:
+                 points: int = 2048, fid: bool = True, train=None,
+                 novelty_cache=None) -> list[str]:
     """Evaluate the samples in `samples_dir` against the shape set `reference` (val split
-    of a cache) and, with `train`, their novelty; writes `evaluation.md` /
+    of a cache) and, with `train`, their novelty (its held-out baseline kept in
+    `novelty_cache`, if given); writes `evaluation.md` /
     `evaluation.json` (and `novelty.png`, `nearest_training.png`) into `out` (default:
     `samples_dir`) and returns the Markdown lines."""
     files = sample_files(samples_dir)
@@ -107,7 +109,7 @@ def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0
         from armesh.eval.novelty import novelty_section
 
         section, result["novelty"] = novelty_section(pscs, references, train, out,
-                                                     points=points)
+                                                     points=points, cache_dir=novelty_cache)
         lines += [""] + section
     viewers = [_relative(viewer_for(f, psc, out), out) for f, psc in zip(files, pscs)]
     lines += ["", "Samples (level-of-detail viewers): "
