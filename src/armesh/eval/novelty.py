@@ -63,7 +63,7 @@ def nearest_distances(clouds, train_clouds, cache_dir=None) -> np.ndarray:
     """Per cloud, the Chamfer distance to its nearest training cloud. With `cache_dir` the
     result is kept there under a key of both cloud sets' contents: the held-out baseline
     is the same for every set of samples evaluated against one training set, and it is
-    most of the work (214 val shapes against 11k training clouds: about 15 minutes)."""
+    most of the work where the references outnumber the samples (a val study)."""
     if cache_dir is None:
         return chamfer_matrix(clouds, train_clouds).numpy().min(axis=1)
     path = Path(cache_dir) / f"nearest-{clouds_digest(clouds, train_clouds)}.npy"
