@@ -64,10 +64,9 @@ def nearest_distances(clouds, train_clouds, cache_dir=None) -> np.ndarray:
     result is kept there under a key of both cloud sets' contents: the held-out baseline
     is the same for every set of samples evaluated against one training set, and it is
     most of the work where the references outnumber the samples (a val study)."""
-    if cache_dir is None:
-        return chamfer_matrix(clouds, train_clouds).numpy().min(axis=1)
-    path = Path(cache_dir) / f"nearest-{clouds_digest(clouds, train_clouds)}.npy"
-    if path.exists():
+    key = None if cache_dir is None else clouds_digest(clouds, train_clouds)
+    path = None if key is None else Path(cache_dir) / f"nearest-{key}.npy"
+    if path is not None and path.exists():
         try:
             cached = np.load(path)
             if cached.shape == (len(clouds),):
@@ -75,8 +74,9 @@ def nearest_distances(clouds, train_clouds, cache_dir=None) -> np.ndarray:
         except (OSError, ValueError):
             pass  # a damaged cache file is recomputed and replaced
     distances = chamfer_matrix(clouds, train_clouds).numpy().min(axis=1)
-    with atomic_write(path, "wb") as handle:
-        np.save(handle, distances)
+    if path is not None:
+        with atomic_write(path, "wb") as handle:
+            np.save(handle, distances)
     return distances
 
 
