@@ -6,7 +6,8 @@ import pytest
 from armesh.data.sources import procedural
 from armesh.eval.metrics import sample_point_clouds
 from armesh.eval import novelty as novelty_module
-from armesh.eval.novelty import histogram_image, nearest_distances, novelty, share_rows
+from armesh.eval.novelty import (histogram_image, nearest_distances, novelty, share_rows,
+                                 union_novelty)
 from armesh.eval.shapesets import ShapeSetError, load_shapes
 
 
@@ -63,6 +64,23 @@ def test_nearest_distances_are_kept_by_content(sets, tmp_path, monkeypatch):
     plain = novelty(sets["new"], heldout, train)
     assert np.array_equal(kept.heldout_distance, plain.heldout_distance)
     assert kept.near_threshold == plain.near_threshold
+
+
+def test_union_of_disjoint_sets_is_one_pass_over_the_union(sets):
+    union = np.concatenate([sets["train"], clouds(3000)])
+    union[7] = union[2]  # an exact tie across the parts: the lower union index wins
+    samples = np.concatenate([sets["new"], union[2:3]])
+    in_first = np.random.default_rng(0).random(len(union)) < 0.5
+    in_first[[2, 7]] = [False, True]  # the tie's two shapes in different parts
+    parts = [np.flatnonzero(in_first), np.flatnonzero(~in_first)]  # interleaved
+    joined = union_novelty([(novelty(samples, sets["heldout"], union[i]), i) for i in parts])
+    direct = novelty(samples, sets["heldout"], union)
+    assert np.array_equal(joined.sample_distance, direct.sample_distance)
+    assert np.array_equal(joined.sample_nearest, direct.sample_nearest)
+    assert joined.sample_nearest[-1] == 2 and joined.sample_distance[-1] == 0
+    assert np.array_equal(joined.heldout_distance, direct.heldout_distance)
+    assert (joined.near_threshold, joined.copy_threshold) == (direct.near_threshold,
+                                                              direct.copy_threshold)
 
 
 def test_share_rows_pool_and_split_by_category(sets):

@@ -80,14 +80,32 @@ def nearest_distances(clouds, train_clouds, cache_dir=None) -> np.ndarray:
     return distances
 
 
+def novelty_of(sample_distance, sample_nearest, heldout_distance) -> Novelty:
+    """A `Novelty` from the distances, with the thresholds the held-out ones set."""
+    return Novelty(sample_distance, sample_nearest, heldout_distance,
+                   float(np.percentile(heldout_distance, NEAR_PERCENTILE)),
+                   float(np.percentile(heldout_distance, COPY_PERCENTILE)))
+
+
 def novelty(sample_clouds, heldout_clouds, train_clouds, *, cache_dir=None) -> Novelty:
     """Distances to the nearest training cloud, for samples and held-out shapes (the
     held-out ones kept in `cache_dir`, if given: see `nearest_distances`)."""
     d_s = chamfer_matrix(sample_clouds, train_clouds).numpy()
     d_h = nearest_distances(heldout_clouds, train_clouds, cache_dir)
-    return Novelty(d_s.min(axis=1), d_s.argmin(axis=1), d_h,
-                   float(np.percentile(d_h, NEAR_PERCENTILE)),
-                   float(np.percentile(d_h, COPY_PERCENTILE)))
+    return novelty_of(d_s.min(axis=1), d_s.argmin(axis=1), d_h)
+
+
+def union_novelty(parts) -> Novelty:
+    """The novelty against the union of disjoint training sets, from each set's own:
+    `parts` pairs a set's `Novelty` with the union indices of its shapes. The union's
+    nearest shape is the nearest of the sets' nearest ones (ties: the lower union index,
+    as one pass over the union would pick), so no distance is measured twice."""
+    distance = np.stack([nov.sample_distance for nov, _ in parts])  # (parts, samples)
+    nearest = np.stack([np.asarray(index)[nov.sample_nearest] for nov, index in parts])
+    best = np.lexsort((nearest, distance), axis=0)[0]  # (samples,) the winning part
+    columns = np.arange(distance.shape[1])
+    heldout = np.min([nov.heldout_distance for nov, _ in parts], axis=0)
+    return novelty_of(distance[best, columns], nearest[best, columns], heldout)
 
 
 def histogram_image(nov: Novelty, width: int = 640, height: int = 320, bins: int = 30):
@@ -161,25 +179,28 @@ def novelty_section(pscs, references, train_spec, out, *, points: int = 2048,
     `nearest_training.png` into `out`."""
     from armesh.eval.metrics import sample_point_clouds
     from armesh.eval.render import save_png
+    from armesh.data.preprocess import ORIGINAL_SUFFIX
     from armesh.eval.shapesets import is_cache, load_shapes
 
-    originals = load_shapes(train_spec, "train", originals=True)
     # points drawn by content: an exact copy of a training shape lies at distance 0
     def clouds_of(complexes):
         return sample_point_clouds(complexes, n=points, by_content=True)
 
     sample_clouds = clouds_of([p.lod() for p in pscs])
     heldout_clouds = clouds_of([r.complex for r in references])
-    train_clouds = clouds_of([s.complex for s in originals])
-    sets = {"training shapes": (originals, novelty(sample_clouds, heldout_clouds, train_clouds,
-                                                   cache_dir=cache_dir))}
-    if is_cache(train_spec):  # augmented copies too: a copy of a copy is a copy
-        everything = load_shapes(train_spec, "train")
-        if len(everything) > len(originals):
-            clouds = clouds_of([s.complex for s in everything])
-            sets["every training sequence"] = (everything,
-                                               novelty(sample_clouds, heldout_clouds, clouds,
-                                                       cache_dir=cache_dir))
+    everything = load_shapes(train_spec, "train")  # a cache's augmented copies too
+    train_clouds = clouds_of([s.complex for s in everything])
+    original = np.array([not is_cache(train_spec) or s.name.endswith(ORIGINAL_SUFFIX)
+                         for s in everything])
+    parts = []  # the originals, then the copies: each distance is measured once
+    for index in (np.flatnonzero(original), np.flatnonzero(~original)):
+        if len(index):
+            parts.append((novelty(sample_clouds, heldout_clouds, train_clouds[index],
+                                  cache_dir=cache_dir), index))
+    originals = [everything[i] for i in parts[0][1]]
+    sets = {"training shapes": (originals, parts[0][0])}
+    if len(parts) > 1:  # a copy of a copy is a copy
+        sets["every training sequence"] = (everything, union_novelty(parts))
     categories = [sample_category(p) for p in pscs]
     lines = ["## Novelty (full samples, Chamfer to the nearest training shape)", "",
              f"Held-out baseline: the {len(references)} references. A sample is near the data "
