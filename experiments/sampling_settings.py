@@ -3,7 +3,8 @@ held-out shapes that judge the run): `armesh generate` per setting, then `armesh
 against the cache's val split with novelty against its train split.
 
     python experiments/sampling_settings.py CKPT --cache CACHE -o DIR \
-        --setting top_p=0.9 --setting temperature=0.7,top_p=0.9 --setting top_k=5
+        --setting top_p=0.9 --setting temperature=0.7,top_p=0.9 --setting top_k=5 \
+        [-n 64 --reference-per-category 16]
 
 Writes DIR/<setting>/ (samples and evaluation) and DIR/sampling_settings.md (one row
 per setting at 100% of the splits). The val shapes' distances to the training shapes
@@ -57,6 +58,10 @@ def run(cmd: list[str]) -> None:
     subprocess.run(cmd, check=True)
 
 
+def subset_args(per_category: int | None) -> list[str]:
+    return [] if per_category is None else ["--reference-per-category", str(per_category)]
+
+
 def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     out = args.output / name
     samples, evaluation = out / "samples" / "samples.json", out / "evaluation.json"
@@ -68,7 +73,8 @@ def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
         run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
              "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-             "--novelty-cache", str(args.output / "novelty_cache"), "-o", str(out)])
+             "--novelty-cache", str(args.output / "novelty_cache"), "-o", str(out),
+             *subset_args(args.reference_per_category)])
     result = json.loads(evaluation.read_text())
     rows = json.loads(samples.read_text())
     result["budget_pct"] = 100 * sum(r["stop"] == "budget" for r in rows) / len(rows)
@@ -99,14 +105,22 @@ def main() -> None:
     parser.add_argument("-n", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--points", type=int, default=512)
+    parser.add_argument("--reference-per-category", type=int, metavar="N",
+                        help="judge against the first N unaugmented val shapes of each "
+                        "category: with -n 4N samples, as many as references, 1-NNA can "
+                        "see a loss of variety (all 214 val sequences against 32 samples "
+                        "could not: report section 13)")
     parser.add_argument("-o", "--output", type=Path, required=True)
     args = parser.parse_args()
     settings = {text.replace(",", "_").replace("=", "-"): parse_setting(text)
                 for text in args.setting}
     results = {name: evaluate_setting(args, name, s) for name, s in settings.items()}
+    against = f"the val split of {args.cache}"
+    if args.reference_per_category is not None:
+        against += f" (its first {args.reference_per_category} unaugmented shapes per category)"
     report = (f"# Sampling settings of {args.checkpoint}\n\n{args.n} samples each (seed "
-              f"{args.seed}) against the val split of {args.cache}, novelty against its "
-              f"train split; 100% of the splits.\n\n{table(results)}\n")
+              f"{args.seed}) against {against}, novelty against its train split; 100% of "
+              f"the splits.\n\n{table(results)}\n")
     (args.output / "sampling_settings.md").write_text(report)
     print(report)
 

@@ -241,5 +241,14 @@ def test_generate_every_category_and_evaluate_novelty(tmp_path, tiny_checkpoint)
         again = _json.loads((tmp_path / "again" / "evaluation.json").read_text())["novelty"]
         assert again == novelty
     assert len(list(kept.glob("nearest-*.npy"))) == len(novelty)  # one per training set
+    code, out, err = run_cli("evaluate", samples, "--reference", "procedural:5000:3",
+                             "--reference-per-category", "1", "--train", cache, "--no-fid",
+                             "--points", "256", "--ratios", "1", "-o", tmp_path / "subset")
+    assert code == 0, err  # the first shape of each category: procedural:5000:1 again
+    subset = _json.loads((tmp_path / "subset" / "evaluation.json").read_text())["novelty"]
+    assert subset == novelty
+    code, _, err = run_cli("evaluate", samples, "--reference", "procedural:5000:1",
+                           "--reference-per-category", "2", "--no-fid")
+    assert code != 0 and "fewer than 2 shapes" in err and "Traceback" not in err
     code, _, err = run_cli("evaluate", samples, "--reference", "procedural:x", "--no-fid")
     assert code == 2 and "procedural:SEED:N" in err and "Traceback" not in err

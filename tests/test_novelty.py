@@ -8,7 +8,7 @@ from armesh.eval.metrics import sample_point_clouds
 from armesh.eval import novelty as novelty_module
 from armesh.eval.novelty import (histogram_image, nearest_distances, novelty, share_rows,
                                  union_novelty)
-from armesh.eval.shapesets import ShapeSetError, load_shapes
+from armesh.eval.shapesets import ShapeSetError, load_shapes, per_category
 
 
 def clouds(seed, n=6):
@@ -108,6 +108,21 @@ def test_procedural_shape_sets():
                 "procedural:a:b"):
         with pytest.raises(ShapeSetError, match="procedural:SEED:N"):
             load_shapes(bad)
+
+
+def test_per_category_keeps_the_first_shapes_of_each_category():
+    shapes = load_shapes("procedural:100000:3")
+    mixed = shapes[::-1]  # categories interleaved with their order reversed
+    kept = per_category(mixed, 2)
+    assert [s.name for s in kept] == ["lamp_100002", "lamp_100001", "bench_100002",
+                                      "bench_100001", "table_100002", "table_100001",
+                                      "chair_100002", "chair_100001"]
+    assert per_category(shapes, 3) == shapes
+    with pytest.raises(ShapeSetError, match=r"val: fewer than 4 shapes in categories "
+                       r"bench \(3\), chair \(3\), lamp \(3\), table \(3\)"):
+        per_category(shapes, 4, "val")
+    with pytest.raises(ShapeSetError, match="at least 1"):
+        per_category(shapes, 0)
 
 
 def test_folder_shape_sets_take_categories_from_subfolders(tmp_path):

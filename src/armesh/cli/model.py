@@ -77,7 +77,8 @@ def cmd_evaluate(args):
     lines = write_report(args.samples, args.reference, args.output,
                          ratios=parse_ratios(args.ratios), points=args.points,
                          fid=not args.no_fid, train=args.train,
-                         novelty_cache=args.novelty_cache)
+                         novelty_cache=args.novelty_cache,
+                         reference_per_category=args.reference_per_category)
     print("\n".join(lines))
 
 
@@ -115,6 +116,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--train", metavar="DATA",
                    help="the training shapes (as --reference; a cache's train split): adds "
                    "novelty, each sample's distance to its nearest training shape")
+    p.add_argument("--reference-per-category", type=int, metavar="N",
+                   help="only the first N shapes of each category of --reference (a cache's "
+                   "unaugmented ones): a val set balanced like procedural:SEED:N")
     p.add_argument("--novelty-cache", metavar="DIR",
                    help="keep the held-out shapes' distances to the training shapes here, "
                    "by content: evaluating more samples against the same sets reuses them")

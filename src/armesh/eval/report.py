@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.eval.shapesets import load_shapes
+from armesh.eval.shapesets import load_shapes, per_category
 from armesh.geometry.io import atomic_write
 from armesh.eval.samplefiles import FaceSample, load_sample, sample_paths, sample_stem, tokens_at
 
@@ -92,15 +92,20 @@ def _relative(path: Path, start: Path) -> str:
 
 def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0),
                  points: int = 2048, fid: bool = True, train=None,
-                 novelty_cache=None) -> list[str]:
+                 novelty_cache=None, reference_per_category: int | None = None) -> list[str]:
     """Evaluate the samples in `samples_dir` against the shape set `reference` (val split
-    of a cache) and, with `train`, their novelty (its held-out baseline kept in
+    of a cache; with `reference_per_category`, its first N unaugmented shapes of each
+    category) and, with `train`, their novelty (its held-out baseline kept in
     `novelty_cache`, if given); writes `evaluation.md` /
     `evaluation.json` (and `novelty.png`, `nearest_training.png`) into `out` (default:
     `samples_dir`) and returns the Markdown lines."""
     files = sample_files(samples_dir)
     pscs = [load_sample(f) for f in files]
-    references = load_shapes(reference, "val")
+    if reference_per_category is None:
+        references = load_shapes(reference, "val")
+    else:  # an augmented copy of a reference would count twice
+        references = per_category(load_shapes(reference, "val", originals=True),
+                                  reference_per_category, str(reference))
     rows, note = evaluate(pscs, [r.complex for r in references], ratios, points=points, fid=fid)
     lines = table_lines(rows, note, len(pscs), len(references))
     out = Path(out or samples_dir)

@@ -51,6 +51,22 @@ def load_shapes(spec, split: str = "val", originals: bool = False) -> list[Shape
                   PSC.load(f).lod() if is_psc_path(f) else load(f)[0]) for f in files]
 
 
+def per_category(shapes: list[Shape], n: int, origin: str = "the shape set") -> list[Shape]:
+    """The first `n` shapes of each category, in order: a set balanced like
+    `procedural:SEED:N`, so that `n` samples per category can be told from it by 1-NNA.
+    A category with fewer than `n` shapes is an error naming it."""
+    if n < 1:
+        raise ShapeSetError(f"{origin}: {n} shapes per category: expected at least 1")
+    kept: dict = {}
+    for shape in shapes:
+        kept.setdefault(shape.category, []).append(shape)
+    short = {c: len(group) for c, group in kept.items() if len(group) < n}
+    if short:
+        raise ShapeSetError(f"{origin}: fewer than {n} shapes in categories "
+                            + ", ".join(f"{c} ({k})" for c, k in sorted(short.items(), key=str)))
+    return [shape for group in kept.values() for shape in group[:n]]
+
+
 def _category(file: Path, root: Path) -> str | None:
     parts = file.relative_to(root).parts if file != root else ()
     return parts[0] if len(parts) > 1 else None
