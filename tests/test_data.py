@@ -149,3 +149,8 @@ def test_cache_bound_rules_out_no_sequence_and_originals_are_named(tmp_path):
     assert len(records) == 24 and len(originals) == 8
     assert all(r.name.endswith("#0") for r in originals)
     assert {r.category for r in originals} == {"chair", "table", "bench", "lamp"}
+    balanced = decoded_records(out, "train", originals=True, per_category=1)
+    assert sorted(r.category for r in balanced) == ["bench", "chair", "lamp", "table"]
+    assert [r.name for r in balanced] == [next(o.name for o in originals if o.category == c)
+                                          for c in [r.category for r in balanced]]
+    assert len(decoded_records(out, "train", per_category=4)) == 16  # 6 sequences each

@@ -201,8 +201,43 @@ def test_sample_metrics_callback_logs_per_ratio(tmp_path, data_paths):
     header = next(metrics).read_text().splitlines()[0]
     for tag in ("r010", "r020", "r050", "r100"):
         assert f"val/cov_cd_pct_{tag}" in header and f"val/1nna_cd_pct_{tag}" in header
-    assert list((tmp_path / "out" / "samples").glob("epoch*.png"))
+    assert list((tmp_path / "out" / "samples").glob("step*.png"))
     assert SampleMetrics().ratios == (0.1, 0.2, 0.5, 1.0)
+
+
+def test_sample_metrics_counts_validation_runs_not_epochs():
+    from types import SimpleNamespace
+
+    from armesh.callbacks import SampleMetrics
+
+    callback = SampleMetrics(every_n_validations=2)
+    trainer = SimpleNamespace(sanity_checking=False, is_global_zero=True, current_epoch=0)
+    callback.on_validation_epoch_end(trainer, None)  # the first run of the epoch: skipped
+    with pytest.raises(AttributeError):  # the second, in the same epoch, samples
+        callback.on_validation_epoch_end(trainer, None)
+
+
+def test_sample_metrics_references_share_the_categories(tmp_path):
+    from armesh.callbacks import validation_references
+    from armesh.data.datamodule import decoded_records
+    from armesh.data.preprocess import PreprocessSettings, preprocess
+    from armesh.data.sources import procedural
+
+    settings = PreprocessSettings(source={"name": "procedural", "n": 6}, n_augment=0,
+                                  val_fraction=0.5, vocab_size=700, max_tokens=4096)
+    out = preprocess(list(procedural(6, 0)), tmp_path, settings, progress=False)
+    val = decoded_records(out, "val")
+    first = [s.category for s in val[:4]]
+    assert len(set(first)) < 4  # the shards hold the categories one after the other
+    per_category = {}
+    for shape in val:
+        per_category.setdefault(shape.category, []).append(shape.complex)
+    n = min(len(group) for group in per_category.values())
+    references = validation_references(out, 4 * n, 4)
+    assert len(references) == 4 * n
+    expected = [c for group in per_category.values() for c in group[:n]]
+    assert all(np.array_equal(a.vertices, b.vertices) for a, b in zip(references, expected))
+    assert len(validation_references(out, 3, 1)) == 3  # one category: the first n
 
 
 def run_train(cwd, *args):
@@ -301,7 +336,7 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
         decoded = face_tokenizer_from_json(record["tokenizer_json"]).decode(record["ids"])
         assert decoded.complex.n_triangles == row["triangles"]
         assert (tmp_path / "out" / "samples" / f"sample_{row['sample']:03d}_r010.obj").exists()
-    assert list((tmp_path / "out" / "samples").glob("epoch*.png"))  # SampleMetrics ran
+    assert list((tmp_path / "out" / "samples").glob("step*.png"))  # SampleMetrics ran
     # the command line: generate, then evaluate the face-order samples
     from armesh.cli.main import main
 

@@ -1,14 +1,14 @@
 """Lightning callbacks: sample during training and log the paper's metrics
 (`SampleMetrics`); sample once training ends and write the samples (`SampleAtEnd`).
 
-Every `every_n_epochs` epochs, on rank zero, the model samples `n_samples` shapes with
-the constrained sampler (shared equally among the categories, with `armesh generate`'s
-defaults: the checkpoint's coordinate bound, no filters), and COV / MMD / 1-NNA (Chamfer)
-against up to `n_reference` shapes of the validation split (all categories, as the
-samples) are logged per ratio of the splits (10/20/50/100% by default) as
-`val/cov_cd_pct_r050`, `val/mmd_cd_x1e3_r050`, `val/1nna_cd_pct_r050`, ...; a contact
-sheet of the full samples is written to the run folder and, with a wandb logger, logged
-as an image.
+At every `every_n_validations`-th validation run, on rank zero, the model samples
+`n_samples` shapes with the constrained sampler (shared equally among the categories,
+with `armesh generate`'s defaults: the checkpoint's coordinate bound, no filters), and
+COV / MMD / 1-NNA (Chamfer) against `n_reference` shapes of the validation split (shared
+equally among the categories too, as far as each has shapes) are logged per ratio of the
+splits (10/20/50/100% by default) as `val/cov_cd_pct_r050`, `val/mmd_cd_x1e3_r050`,
+`val/1nna_cd_pct_r050`, ...; a contact sheet of the full samples is written to the run
+folder as `samples/step<global step>.png` and, with a wandb logger, logged as an image.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import lightning as L
 
-__all__ = ["SampleMetrics", "SampleAtEnd", "sample_module"]
+__all__ = ["SampleMetrics", "SampleAtEnd", "sample_module", "validation_references"]
 
 
 def sample_module(pl_module, n: int, seed: int = 0, **settings):
@@ -37,23 +37,35 @@ def sample_module(pl_module, n: int, seed: int = 0, **settings):
         pl_module.model.train(was_training)
 
 
+def validation_references(directory, n: int, n_categories: int) -> list:
+    """`n` complexes of a cache's val split, shared equally among `n_categories`, as
+    SampleMetrics' samples are (the shards hold the categories one after the other, so the
+    first 64 val shapes of the procedural set are 52 chairs and 12 tables)."""
+    from armesh.data.datamodule import decoded_shapes
+
+    if n_categories > 1:
+        return decoded_shapes(directory, "val", per_category=max(1, n // n_categories))
+    return decoded_shapes(directory, "val", n)
+
+
 class SampleMetrics(L.Callback):
-    def __init__(self, every_n_epochs: int = 1, n_samples: int = 16, n_reference: int = 64,
-                 ratios=(0.1, 0.2, 0.5, 1.0), max_vertices: int | None = None,
-                 max_tokens: int | None = None, points: int = 2048, seed: int = 0,
-                 output_dir: str | None = None):
-        self.every_n_epochs, self.n_samples = every_n_epochs, n_samples
+    def __init__(self, every_n_validations: int = 1, n_samples: int = 16,
+                 n_reference: int = 64, ratios=(0.1, 0.2, 0.5, 1.0),
+                 max_vertices: int | None = None, max_tokens: int | None = None,
+                 points: int = 2048, seed: int = 0, output_dir: str | None = None):
+        self.every_n_validations, self.n_samples = every_n_validations, n_samples
         self.n_reference = n_reference
         self.ratios, self.max_vertices, self.max_tokens = tuple(ratios), max_vertices, max_tokens
         self.points, self.seed, self.output_dir = points, seed, output_dir
         self._references = None
+        self._validations = 0  # validation runs seen (they come every N steps, not epochs)
 
-    def _reference_clouds(self, trainer):
+    def _reference_clouds(self, trainer, n_categories: int):
         if self._references is None:
-            from armesh.data.datamodule import decoded_shapes
             from armesh.eval.metrics import sample_point_clouds
 
-            shapes = decoded_shapes(trainer.datamodule.directory, "val", self.n_reference)
+            shapes = validation_references(trainer.datamodule.directory, self.n_reference,
+                                           n_categories)
             self._references = (sample_point_clouds(shapes, n=self.points, seed=1)
                                 if shapes else None)
         return self._references
@@ -61,15 +73,16 @@ class SampleMetrics(L.Callback):
     def on_validation_epoch_end(self, trainer, pl_module):
         if trainer.sanity_checking or not trainer.is_global_zero:
             return
-        if (trainer.current_epoch + 1) % self.every_n_epochs:
+        self._validations += 1
+        if self._validations % self.every_n_validations:
             return
-        references = self._reference_clouds(trainer)
+        info = pl_module.info
+        references = self._reference_clouds(trainer, len(info.categories or ()))
         if references is None:
             return
         from armesh.eval.metrics import mmd_cov_1nna, sample_point_clouds
         from armesh.eval.render import contact_sheet, render, save_png
 
-        info = pl_module.info
         samples = sample_module(pl_module, self.n_samples, self.seed,
                                 max_vertices=self.max_vertices, max_tokens=self.max_tokens)
         metrics = {}
@@ -86,7 +99,7 @@ class SampleMetrics(L.Callback):
                               columns=min(8, len(samples)),
                               labels=[f"{i} {name}" for i, name in enumerate(names)])
         folder = Path(self.output_dir or trainer.default_root_dir) / "samples"
-        save_png(folder / f"epoch{trainer.current_epoch:04d}.png", sheet)
+        save_png(folder / f"step{trainer.global_step:06d}.png", sheet)  # one per pass
         logger = trainer.logger
         if logger is not None and type(logger).__name__ == "WandbLogger":
             logger.log_image(key="val/samples", images=[sheet])

@@ -96,17 +96,23 @@ class TokenShards(IterableDataset):
 
 
 def decoded_records(directory, split="val", limit: int | None = None,
-                    originals: bool = False) -> list:
+                    originals: bool = False, per_category: int | None = None) -> list:
     """`Shape`s (name, category, complex) that a cache's sequences decode to, in shard
-    order; `originals` keeps the unaugmented copies only (names ending in `#0`)."""
+    order; `originals` keeps the unaugmented copies only (names ending in `#0`);
+    `per_category`, the first N of each category (grouped by category: shards are
+    written category by category, so the first 64 val shapes of a cache can be 52 chairs
+    and 12 tables). Only the kept sequences are decoded."""
     from itertools import islice
 
-    from armesh.data.sources import Shape
+    from armesh.data.sources import Shape, first_per_category
 
     directory = Path(directory)
     records = TokenShards(directory, split, shuffle=False).samples(with_info=True)
     if originals:
         records = (r for r in records if r[1]["name"].endswith(ORIGINAL_SUFFIX))
+    if per_category is not None:
+        groups = first_per_category(records, per_category, lambda r: r[1]["category"])
+        records = [r for group in groups.values() for r in group]
     decode = sequence_decoder(directory)
     return [Shape(info["name"], info["category"], decode(ids))
             for ids, info in islice(records, limit)]
@@ -151,9 +157,11 @@ def grammar_states_of(directory):
     return partial(id_states, tokenizer)
 
 
-def decoded_shapes(directory, split="val", limit: int | None = None) -> list:
+def decoded_shapes(directory, split="val", limit: int | None = None,
+                   per_category: int | None = None) -> list:
     """The complexes a cache's sequences decode to (references for the metrics)."""
-    return [shape.complex for shape in decoded_records(directory, split, limit)]
+    return [shape.complex for shape in decoded_records(directory, split, limit,
+                                                       per_category=per_category)]
 
 
 def pack_rows(sequences, context: int, rows: int, states_of=None):

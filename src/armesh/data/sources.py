@@ -17,7 +17,7 @@ from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.io import MESH_SUFFIXES, MeshError, clean, load, normalize_unit_cube
 
 __all__ = ["Shape", "DataError", "procedural", "shapenet_meshgpt", "mesh_folder",
-           "simplify_to_triangles", "SHAPENET_SYNSETS"]
+           "simplify_to_triangles", "first_per_category", "SHAPENET_SYNSETS"]
 
 # ShapeNetCore synset ids of the paper's fine-tuning categories (and a few common others)
 SHAPENET_SYNSETS = {
@@ -35,6 +35,16 @@ class Shape:
     name: str
     category: str
     complex: SimplicialComplex
+
+
+def first_per_category(items, n: int, category_of=lambda item: item.category) -> dict:
+    """Category -> its first `n` items, in order; categories in order of first appearance."""
+    groups: dict = {}
+    for item in items:
+        group = groups.setdefault(category_of(item), [])
+        if len(group) < n:
+            group.append(item)
+    return groups
 
 
 def _normalized(sc: SimplicialComplex) -> SimplicialComplex:

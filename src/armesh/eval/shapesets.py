@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from armesh.data.sources import Shape
+from armesh.data.sources import Shape, first_per_category
 from armesh.geometry.io import MESH_SUFFIXES, load
 from armesh.geometry.psc import PSC, is_psc_path, psc_stem
 
@@ -57,14 +57,12 @@ def per_category(shapes: list[Shape], n: int, origin: str = "the shape set") -> 
     A category with fewer than `n` shapes is an error naming it."""
     if n < 1:
         raise ShapeSetError(f"{origin}: {n} shapes per category: expected at least 1")
-    kept: dict = {}
-    for shape in shapes:
-        kept.setdefault(shape.category, []).append(shape)
+    kept = first_per_category(shapes, n)
     short = {c: len(group) for c, group in kept.items() if len(group) < n}
     if short:
         raise ShapeSetError(f"{origin}: fewer than {n} shapes in categories "
                             + ", ".join(f"{c} ({k})" for c, k in sorted(short.items(), key=str)))
-    return [shape for group in kept.values() for shape in group[:n]]
+    return [shape for group in kept.values() for shape in group]
 
 
 def _category(file: Path, root: Path) -> str | None:
