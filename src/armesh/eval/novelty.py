@@ -190,7 +190,8 @@ def novelty_section(pscs, references, train_spec, out, *, points: int = 2048,
     heldout_clouds = clouds_of([r.complex for r in references])
     everything = load_shapes(train_spec, "train")  # a cache's augmented copies too
     train_clouds = clouds_of([s.complex for s in everything])
-    original = np.array([not is_cache(train_spec) or s.name.endswith(ORIGINAL_SUFFIX)
+    copies_named = is_cache(train_spec)  # a cache names its augmented copies; a folder has none
+    original = np.array([not copies_named or s.name.endswith(ORIGINAL_SUFFIX)
                          for s in everything])
     parts = []  # the originals, then the copies: each distance is measured once
     for index in (np.flatnonzero(original), np.flatnonzero(~original)):

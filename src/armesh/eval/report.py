@@ -103,7 +103,7 @@ def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0
     pscs = [load_sample(f) for f in files]
     if reference_per_category is None:
         references = load_shapes(reference, "val")
-    else:  # an augmented copy of a reference would count twice
+    else:  # unaugmented shapes only, as a held-out set is
         references = per_category(load_shapes(reference, "val", originals=True),
                                   reference_per_category, str(reference))
     rows, note = evaluate(pscs, [r.complex for r in references], ratios, points=points, fid=fid)
