@@ -125,6 +125,36 @@ def test_per_category_keeps_the_first_shapes_of_each_category():
         per_category(shapes, 0)
 
 
+def test_shape_sets_load_only_the_shapes_kept_per_category(tmp_path, tiny_checkpoint):
+    from armesh.data.procedural import generate
+    from armesh.geometry.io import MeshError, save
+    from armesh.model.checkpoint import read_checkpoint
+
+    def same(a, b):
+        return [(s.name, s.category) for s in a] == [(s.name, s.category) for s in b] and all(
+            np.array_equal(x.complex.vertices, y.complex.vertices) for x, y in zip(a, b))
+
+    assert same(load_shapes("procedural:100000:3", n_per_category=2),
+                per_category(load_shapes("procedural:100000:3"), 2))
+    with pytest.raises(ShapeSetError, match=r"procedural:100000:3: fewer than 4 shapes in "
+                       r"categories bench \(3\), chair \(3\), lamp \(3\), table \(3\)"):
+        load_shapes("procedural:100000:3", n_per_category=4)
+    with pytest.raises(ShapeSetError, match="at least 1"):
+        load_shapes("procedural:100000:3", n_per_category=0)
+    for category, name in [("chair", "a"), ("chair", "b"), ("lamp", "c")]:
+        (tmp_path / category).mkdir(exist_ok=True)
+        save(tmp_path / category / f"{name}.obj", generate(category, 0))
+    (tmp_path / "chair" / "b.obj").write_text("v 0 0 nan\nf 1 2 3\n")  # broken: never read
+    with pytest.raises(MeshError):
+        load_shapes(tmp_path)
+    assert [s.name for s in load_shapes(tmp_path, n_per_category=1)] == ["a", "c"]
+    cache = read_checkpoint(tiny_checkpoint)[1].cache_dir
+    every = load_shapes(cache, "train", originals=True)
+    assert len({s.category for s in every}) == 4
+    assert same(load_shapes(cache, "train", originals=True, n_per_category=1),
+                per_category(every, 1))
+
+
 def test_folder_shape_sets_take_categories_from_subfolders(tmp_path):
     from armesh.data.procedural import generate
     from armesh.geometry.io import save

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.eval.shapesets import load_shapes, per_category
+from armesh.eval.shapesets import load_shapes
 from armesh.geometry.io import atomic_write
 from armesh.eval.samplefiles import FaceSample, load_sample, sample_paths, sample_stem, tokens_at
 
@@ -101,11 +101,9 @@ def write_report(samples_dir, reference, out=None, *, ratios=(0.1, 0.2, 0.5, 1.0
     `samples_dir`) and returns the Markdown lines."""
     files = sample_files(samples_dir)
     pscs = [load_sample(f) for f in files]
-    if reference_per_category is None:
-        references = load_shapes(reference, "val")
-    else:  # unaugmented shapes only, as a held-out set is
-        references = per_category(load_shapes(reference, "val", originals=True),
-                                  reference_per_category, str(reference))
+    # with a count per category: unaugmented shapes only, as a held-out set is
+    references = load_shapes(reference, "val", originals=reference_per_category is not None,
+                             n_per_category=reference_per_category)
     rows, note = evaluate(pscs, [r.complex for r in references], ratios, points=points, fid=fid)
     lines = table_lines(rows, note, len(pscs), len(references))
     out = Path(out or samples_dir)

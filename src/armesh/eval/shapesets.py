@@ -28,18 +28,29 @@ def is_cache(path) -> bool:
     return (Path(path) / "meta.json").exists()
 
 
-def load_shapes(spec, split: str = "val", originals: bool = False) -> list[Shape]:
-    """The shapes `spec` names; `split` and `originals` apply to token caches."""
+def load_shapes(spec, split: str = "val", originals: bool = False,
+                n_per_category: int | None = None) -> list[Shape]:
+    """The shapes `spec` names; `split` and `originals` apply to token caches. With
+    `n_per_category`, the first N shapes of each category (see `per_category`), and
+    only those are decoded, read or generated."""
     spec = str(spec)
+    if n_per_category is not None and n_per_category < 1:
+        raise ShapeSetError(f"{spec}: {n_per_category} shapes per category: "
+                            "expected at least 1")
+    shapes = _loaded(spec, split, originals, n_per_category)
+    return shapes if n_per_category is None else per_category(shapes, n_per_category, spec)
+
+
+def _loaded(spec: str, split: str, originals: bool, n: int | None) -> list[Shape]:
     if spec.startswith(PROCEDURAL):
-        return _procedural(spec)
+        return _procedural(spec, n)
     path = Path(spec)
     if not path.exists():
         raise ShapeSetError(f"{path}: no such file or folder")
     if is_cache(path):
         from armesh.data.datamodule import decoded_records
 
-        shapes = decoded_records(path, split, originals=originals)
+        shapes = decoded_records(path, split, originals=originals, per_category=n)
         if not shapes:
             raise ShapeSetError(f"{path}: the cache's {split} split is empty")
         return shapes
@@ -47,7 +58,11 @@ def load_shapes(spec, split: str = "val", originals: bool = False) -> list[Shape
                    or is_psc_path(p)) if path.is_dir() else [path]
     if not files:
         raise ShapeSetError(f"{path}: no meshes or PSC files")
-    return [Shape(psc_stem(f) if is_psc_path(f) else f.stem, _category(f, path),
+    categories = {f: _category(f, path) for f in files}
+    if n is not None:
+        files = [f for group in first_per_category(files, n, categories.get).values()
+                 for f in group]
+    return [Shape(psc_stem(f) if is_psc_path(f) else f.stem, categories[f],
                   PSC.load(f).lod() if is_psc_path(f) else load(f)[0]) for f in files]
 
 
@@ -70,7 +85,7 @@ def _category(file: Path, root: Path) -> str | None:
     return parts[0] if len(parts) > 1 else None
 
 
-def _procedural(spec: str) -> list[Shape]:
+def _procedural(spec: str, limit: int | None = None) -> list[Shape]:
     from armesh.data.sources import procedural
 
     try:
@@ -80,4 +95,4 @@ def _procedural(spec: str) -> list[Shape]:
     except ValueError:
         raise ShapeSetError(f"{spec!r}: expected procedural:SEED:N with SEED >= 0 and N >= 1 "
                             "(N shapes per category)") from None
-    return list(procedural(n_per_category=n, seed=seed))
+    return list(procedural(n_per_category=n if limit is None else min(n, limit), seed=seed))
