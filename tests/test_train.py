@@ -203,6 +203,12 @@ def test_sample_metrics_callback_logs_per_ratio(tmp_path, data_paths):
         assert f"val/cov_cd_pct_{tag}" in header and f"val/1nna_cd_pct_{tag}" in header
     assert list((tmp_path / "out" / "samples").glob("step*.png"))
     assert SampleMetrics().ratios == (0.1, 0.2, 0.5, 1.0)
+    import torch
+
+    checkpoint = torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", map_location="cpu",
+                            weights_only=False)
+    states = [v for k, v in checkpoint["callbacks"].items() if k.startswith("SampleMetrics")]
+    assert states == [{"validations": 1}]  # what a resumed run's schedule counts from
 
 
 def test_sample_metrics_counts_validation_runs_not_epochs():
@@ -215,6 +221,23 @@ def test_sample_metrics_counts_validation_runs_not_epochs():
     callback.on_validation_epoch_end(trainer, None)  # the first run of the epoch: skipped
     with pytest.raises(AttributeError):  # the second, in the same epoch, samples
         callback.on_validation_epoch_end(trainer, None)
+
+
+def test_sample_metrics_schedule_survives_a_resume():
+    from types import SimpleNamespace
+
+    from armesh.callbacks import SampleMetrics
+
+    trainer = SimpleNamespace(sanity_checking=False, is_global_zero=True, current_epoch=0)
+    before = SampleMetrics(every_n_validations=3)
+    before.on_validation_epoch_end(trainer, None)
+    before.on_validation_epoch_end(trainer, None)  # cut off after the second run
+    resumed = SampleMetrics(every_n_validations=3)
+    resumed.load_state_dict(before.state_dict())
+    with pytest.raises(AttributeError):  # the third run overall samples, not the third after
+        resumed.on_validation_epoch_end(trainer, None)
+    fresh = SampleMetrics(every_n_validations=3)
+    fresh.on_validation_epoch_end(trainer, None)  # without the count it would skip
 
 
 def test_sample_metrics_references_share_the_categories(tmp_path):

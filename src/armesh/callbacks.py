@@ -60,6 +60,14 @@ class SampleMetrics(L.Callback):
         self._references = None
         self._validations = 0  # validation runs seen (they come every N steps, not epochs)
 
+    # the count travels in the checkpoint: a resumed run keeps its schedule (with
+    # every_n_validations=3, a run cut off after step 8,000 still samples at step 9,000)
+    def state_dict(self) -> dict:
+        return {"validations": self._validations}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self._validations = int(state_dict.get("validations", 0))
+
     def _reference_clouds(self, trainer, n_categories: int):
         if self._references is None:
             from armesh.eval.metrics import sample_point_clouds
