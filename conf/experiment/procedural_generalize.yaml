@@ -6,7 +6,9 @@
 # The model reads the grammar's state (model.grammar_state: section 8 of
 # experiments/results/procedural_generalize.md, the best of the A/B studies there).
 # 9,000 steps: 1 h 33 min on a 2-core bf16 CPU (section 11: 0.5-0.8 s per step with the
-# per-document CPU attention); resumes from the newest last.ckpt of this task.
+# per-document CPU attention) and 1 h 33 min on a 2-core AVX2-only CPU that trains in fp32
+# (section 16, SampleMetrics at every third validation: steps 3,000, 6,000 and 9,000; the
+# model does not depend on it); resumes from the newest last.ckpt of this task.
 # On a GPU: trainer=gpu model=paper (and more steps).
 defaults:
   - /callbacks@callbacks.sample_metrics: sample_metrics
@@ -39,6 +41,7 @@ module:
   warmup_steps: 200
 callbacks:
   sample_metrics:
+    every_n_validations: 3  # each pass is 2 min on 2 cores; one per validation ran over 2 h on fp32 hosts
     n_samples: 16
     n_reference: 64
   sample_at_end:

@@ -15,3 +15,6 @@ trainer:
 sampling:
   coarse_temperature: null
   coarse_vertices: 0
+callbacks:
+  sample_metrics:
+    every_n_validations: 1  # as section 8 ran (procedural_generalize now samples every third)
