@@ -41,7 +41,7 @@ module:
   warmup_steps: 200
 callbacks:
   sample_metrics:
-    every_n_validations: 3  # each pass is 2 min on 2 cores; one per validation ran over 2 h on fp32 hosts
+    every_n_validations: 3  # a pass is about 2 min on 2 cores; nine of them put fp32 hosts near 2 h (section 15)
     n_samples: 16
     n_reference: 64
   sample_at_end:
