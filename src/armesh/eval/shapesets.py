@@ -34,9 +34,8 @@ def load_shapes(spec, split: str = "val", originals: bool = False,
     `n_per_category`, the first N shapes of each category (see `per_category`), and
     only those are decoded, read or generated."""
     spec = str(spec)
-    if n_per_category is not None and n_per_category < 1:
-        raise ShapeSetError(f"{spec}: {n_per_category} shapes per category: "
-                            "expected at least 1")
+    if n_per_category is not None:  # before anything is loaded
+        _check_count(n_per_category, spec)
     shapes = _loaded(spec, split, originals, n_per_category)
     return shapes if n_per_category is None else per_category(shapes, n_per_category, spec)
 
@@ -70,14 +69,18 @@ def per_category(shapes: list[Shape], n: int, origin: str = "the shape set") -> 
     """The first `n` shapes of each category, in order: a set balanced like
     `procedural:SEED:N`, so that `n` samples per category can be told from it by 1-NNA.
     A category with fewer than `n` shapes is an error naming it."""
-    if n < 1:
-        raise ShapeSetError(f"{origin}: {n} shapes per category: expected at least 1")
+    _check_count(n, origin)
     kept = first_per_category(shapes, n)
     short = {c: len(group) for c, group in kept.items() if len(group) < n}
     if short:
         raise ShapeSetError(f"{origin}: fewer than {n} shapes in categories "
                             + ", ".join(f"{c} ({k})" for c, k in sorted(short.items(), key=str)))
     return [shape for group in kept.values() for shape in group]
+
+
+def _check_count(n: int, origin: str) -> None:
+    if n < 1:
+        raise ShapeSetError(f"{origin}: {n} shapes per category: expected at least 1")
 
 
 def _category(file: Path, root: Path) -> str | None:
