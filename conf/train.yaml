@@ -16,6 +16,7 @@ compile: false
 sampling:                # armesh generate / refine's defaults for this model (kept in its checkpoints)
   temperature: 1.0
   geometry_temperature: null  # PSC models: the coordinate bytes' temperature (null: temperature)
+  label_temperature: null     # PSC models: the topology labels' and midpoint flags' (null: temperature)
   coarse_temperature: null    # PSC models: every id's temperature while the shape has
   coarse_vertices: 0          # fewer than coarse_vertices vertices (null: the above)
   top_k: null

@@ -100,7 +100,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, required=True, help="the run's token cache")
     parser.add_argument("--setting", action="append", required=True,
                         help="key=value[,key=value] of temperature, geometry_temperature, "
-                        "coarse_temperature, coarse_vertices, "
+                        "label_temperature, coarse_temperature, coarse_vertices, "
                         "top_k, top_p, keep_eos (true/false), max_vertices")
     parser.add_argument("-n", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)

@@ -114,6 +114,29 @@ def test_geometry_temperature_cools_only_the_coordinate_bytes(tokenizer, untrain
         SampleSettings(geometry_temperature=0)
 
 
+def test_label_temperature_warms_only_the_labels(tokenizer, untrained):
+    """Everything else near zero, only the labels and midpoint flags vary: the root (drawn
+    before any label) is the same across seeds while the splits differ; with the labels
+    cold too, every seed gives the same sample."""
+    def run(seed, label_temperature):
+        settings = SampleSettings(temperature=1e-6, label_temperature=label_temperature,
+                                  max_tokens=120, min_vertices=2, batch_size=8, seed=seed)
+        samples = sample(untrained, tokenizer, 8, settings, category=1, n_categories=4)
+        check(samples, tokenizer)
+        assert all(s.info["settings"]["label_temperature"] == label_temperature
+                   for s in samples)
+        return samples
+
+    warm = run(0, 1.0) + run(1, 1.0)
+    assert all(s.psc.splits for s in warm)
+    assert len({s.psc.root for s in warm}) == 1
+    assert len({tuple(s.ids) for s in warm}) > len(warm) // 2
+    cold = run(0, None) + run(1, None)
+    assert len({tuple(s.ids) for s in cold}) == 1
+    with pytest.raises(ValueError, match="label_temperature"):
+        SampleSettings(label_temperature=0)
+
+
 def test_coarse_temperature_cools_only_the_coarse_levels(tokenizer, untrained):
     """Near zero below 3 vertices, the root and the first two splits are the model's
     argmax given the category (the same across seeds) while the finer splits still vary;
@@ -267,6 +290,9 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     info.sampling["geometry_temperature"] = 0.5
     assert settings_for(info).geometry_temperature == 0.5
     assert settings_for(info, geometry_temperature=0.7).geometry_temperature == 0.7
+    info.sampling["label_temperature"] = 0.4
+    assert settings_for(info).label_temperature == 0.4
+    assert settings_for(info, label_temperature=0.6).label_temperature == 0.6
     info.sampling.update(coarse_temperature=0.5, coarse_vertices=24)
     coarse = settings_for(info, coarse_vertices=12)
     assert (coarse.coarse_temperature, coarse.coarse_vertices) == (0.5, 12)

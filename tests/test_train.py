@@ -118,8 +118,9 @@ def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, da
     assert Path(info.cache_dir).name == info.cache_key
     assert info.bound == 0.501  # no augmentation: the unit cube and the fp16 margin
     assert info.sampling == {"temperature": 1.0, "geometry_temperature": None,
-                             "coarse_temperature": None, "coarse_vertices": 0, "top_k": None,
-                             "top_p": 0.9, "keep_eos": False}
+                             "label_temperature": None, "coarse_temperature": None,
+                             "coarse_vertices": 0, "top_k": None, "top_p": 0.9,
+                             "keep_eos": False}
     model, tokenizer, _ = load_checkpoint(last)
     assert tokenizer.sha256 == info.tokenizer_sha256
     hparams = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]

@@ -97,6 +97,9 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--geometry-temperature", type=float,
                    help="PSC models: the temperature of the coordinate bytes (root and "
                    "offsets); default: the checkpoint's, else --temperature")
+    p.add_argument("--label-temperature", type=float,
+                   help="PSC models: the temperature of the topology labels and midpoint "
+                   "flags; default: the checkpoint's, else --temperature")
     p.add_argument("--coarse-temperature", type=float,
                    help="PSC models: the temperature of every id drawn while the shape has "
                    "fewer than --coarse-vertices vertices; default: the checkpoint's, else none")

@@ -3,7 +3,8 @@
 Per step, on the device and for the whole batch, the logits of entries whose kinds of
 base tokens cannot follow each sequence's state are masked out (`KindMask`, cached per
 state pattern), temperature (`settings.coarse_temperature` for rows whose shape is still
-coarse, `settings.geometry_temperature` for rows that are at a coordinate byte), top-k
+coarse, `settings.geometry_temperature` for rows that are at a coordinate byte,
+`settings.label_temperature` for rows at a topology label or midpoint flag), top-k
 and top-p are applied (EOS exempt under `settings.keep_eos`), and SHORTLIST independent
 draws are made per sequence. On the host each sequence takes the first draw whose whole
 base-token expansion the grammar accepts (vsid ranges and the triangle-edge rules are
@@ -42,7 +43,7 @@ from armesh.generate.samples import Sample, SampleSettings, filtered_scores, tok
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
 from armesh.tokens.faces import FaceTokenizer
-from armesh.tokens.grammar import OFFSET, ROOT, Grammar
+from armesh.tokens.grammar import EDGE, MID, OFFSET, ROOT, TRI, VLABEL, Grammar
 from armesh.tokens.kindmask import NO_LIMIT, KindMask
 from armesh.tokens.layout import BOS, CATEGORY0, EOS
 from armesh.tokens.state import grammar_state, id_states
@@ -69,7 +70,8 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 
 
 # what a checkpoint may set
-SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "coarse_temperature",
+SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "label_temperature",
+                     "coarse_temperature",
                      "coarse_vertices", "top_k", "top_p", "keep_eos")
 
 
@@ -259,13 +261,15 @@ def _sample_batch(model, tokenizer, rows, settings, device, generator, on_level,
 def _per_row(settings: SampleSettings) -> bool:
     """Whether rows of one batch can be drawn at different temperatures."""
     return (settings.geometry_temperature is not None
+            or settings.label_temperature is not None
             or (settings.coarse_temperature is not None and settings.coarse_vertices > 0))
 
 
 def _temperature(row, settings: SampleSettings) -> float:
     """settings.coarse_temperature while the row's shape has fewer than
     settings.coarse_vertices vertices; else settings.geometry_temperature where the row's
-    next base token is a coordinate byte (the kind mask lets an id start only with the
+    next base token is a coordinate byte, settings.label_temperature where it is a
+    topology label or the midpoint flag (the kind mask lets an id start only with the
     kind the row expects, so the row's phase decides for every id it may draw); else
     settings.temperature."""
     if row.stop is not None:
@@ -276,6 +280,9 @@ def _temperature(row, settings: SampleSettings) -> float:
     if (settings.geometry_temperature is not None
             and row.grammar.phase in (ROOT, OFFSET)):
         return settings.geometry_temperature
+    if (settings.label_temperature is not None
+            and row.grammar.phase in (VLABEL, TRI, EDGE, MID)):
+        return settings.label_temperature
     return settings.temperature
 
 

@@ -30,9 +30,14 @@ class SampleSettings:
     # an offset's) comes next, None: `temperature`; ids drawn at a vsid or a label keep
     # `temperature`, even where BPE merged offset bytes into them
     geometry_temperature: float | None = None
+    # PSC models: the temperature of the ids drawn where a topology label (vertex,
+    # triangle, edge) or the midpoint flag comes next, None: `temperature`; the labels are
+    # where a model's own samples leave its training sequences first (issue 10)
+    label_temperature: float | None = None
     # PSC models: the temperature of every id drawn while the shape has fewer than
     # `coarse_vertices` vertices (the coarse levels, which place the parts: a wrong early
-    # split is never undone), over `temperature` and `geometry_temperature`
+    # split is never undone), over `temperature`, `geometry_temperature` and
+    # `label_temperature`
     coarse_temperature: float | None = None
     coarse_vertices: int = 0
     top_k: int | None = None
@@ -58,6 +63,8 @@ class SampleSettings:
             raise ValueError("temperature must be > 0")
         if self.geometry_temperature is not None and self.geometry_temperature <= 0:
             raise ValueError("geometry_temperature must be > 0")
+        if self.label_temperature is not None and self.label_temperature <= 0:
+            raise ValueError("label_temperature must be > 0")
         if self.coarse_temperature is not None and self.coarse_temperature <= 0:
             raise ValueError("coarse_temperature must be > 0")
         if self.coarse_vertices < 0:
