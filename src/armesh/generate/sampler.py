@@ -71,8 +71,7 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 
 # what a checkpoint may set
 SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "label_temperature",
-                     "coarse_temperature",
-                     "coarse_vertices", "top_k", "top_p", "keep_eos")
+                     "coarse_temperature", "coarse_vertices", "top_k", "top_p", "keep_eos")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:

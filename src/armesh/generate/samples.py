@@ -27,12 +27,13 @@ __all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores"]
 class SampleSettings:
     temperature: float = 1.0
     # PSC models: the temperature of the ids drawn where a coordinate byte (the root's,
-    # an offset's) comes next, None: `temperature`; ids drawn at a vsid or a label keep
-    # `temperature`, even where BPE merged offset bytes into them
+    # an offset's) comes next, None: `temperature`; ids drawn at a vsid keep `temperature`
+    # (at a label, `label_temperature`), even where BPE merged offset bytes into them
     geometry_temperature: float | None = None
     # PSC models: the temperature of the ids drawn where a topology label (vertex,
     # triangle, edge) or the midpoint flag comes next, None: `temperature`; the labels are
-    # where a model's own samples leave its training sequences first (issue 10)
+    # where a model's own samples leave its training sequences first (issue 10; cooling
+    # them alone did not bring the samples nearer: report section 17)
     label_temperature: float | None = None
     # PSC models: the temperature of every id drawn while the shape has fewer than
     # `coarse_vertices` vertices (the coarse levels, which place the parts: a wrong early
