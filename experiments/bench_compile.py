@@ -18,9 +18,8 @@ import argparse
 import time
 
 import torch
-import torch.nn.functional as F
 
-from _shared import ROOT, machine
+from _shared import ROOT, machine, train_step
 
 CONTEXT, VOCAB, WARMUP = 2048, 2048, 4
 MODELS = {"4 x 256 (committed)": (4, 256), "4 x 192": (4, 192), "3 x 256": (3, 256)}
@@ -51,11 +50,7 @@ def measure(name, n_layer, n_embd, compiled, steps):
     for _ in range(WARMUP + steps):
         idx, doc, state = packed_row(generator)
         t0 = time.perf_counter()
-        logits = forward(idx[:, :-1], doc_ids=doc[:, :-1], state=state[:, :-1])
-        loss = F.cross_entropy(logits.float().flatten(0, 1), idx[:, 1:].flatten())
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
+        train_step(forward, optimizer, idx, doc, state)
         times.append(time.perf_counter() - t0)
     step_s = sum(times[WARMUP:]) / steps
     matmul_params = n_layer * 12 * n_embd ** 2 + n_embd * VOCAB  # blocks + output head

@@ -18,9 +18,8 @@ import resource
 import time
 
 import torch
-import torch.nn.functional as F
 
-from _shared import ROOT, machine
+from _shared import ROOT, machine, train_step
 from armesh.train import cpu_has_native_bf16
 
 CONFIGS = {"demo 4x256": dict(n_layer=4, n_head=4, n_embd=256),
@@ -52,12 +51,7 @@ def measure(name, cfg, context, rows, steps, vocab, device, attention, precision
     times = []
     for step in range(steps + 1):
         t0 = time.perf_counter()
-        with precision_context(device, precision):
-            logits = model(idx[:, :-1], doc_ids=doc[:, :-1])
-            loss = F.cross_entropy(logits.float().flatten(0, 1), idx[:, 1:].flatten())
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
+        train_step(model, optimizer, idx, doc, precision=precision_context(device, precision))
         if device.type == "cuda":
             torch.cuda.synchronize()
         times.append(time.perf_counter() - t0)
