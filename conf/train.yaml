@@ -22,6 +22,7 @@ sampling:                # armesh generate / refine's defaults for this model (k
   top_k: null
   top_p: null
   keep_eos: false        # true: EOS is never cut by top_k / top_p (the model's stop probability decides)
+  rerank: 1              # candidates drawn per shape; the model's likeliest is kept (1: plain sampling)
 
 module:
   _target_: armesh.model.module.ARMeshLM

@@ -19,9 +19,9 @@ import numpy as np
 import torch
 
 from armesh.data.datamodule import TokenShards
+from armesh.generate.rank import teacher_forced_logits
 from armesh.model.checkpoint import load_checkpoint
 from armesh.tokens.state import AT_BOUNDARY, id_states
-from loss_by_kind import teacher_forced_logits
 
 
 def boundary_eos(model, tokenizer, ids) -> tuple[np.ndarray, np.ndarray]:

@@ -18,12 +18,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
-import torch.nn.functional as F
 
 from armesh.data.datamodule import TokenShards
+from armesh.generate.rank import token_nll
 from armesh.model.checkpoint import load_checkpoint
-from armesh.tokens.state import id_states
 from armesh.tokens.layout import BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, VLABEL0
 
 KINDS = ("vsid", "offset_high", "offset_low", "vertex_label", "triangle_label", "edge_label",
@@ -74,21 +72,6 @@ def wrong_category(ids, tokenizer, n_categories):
     if len(ids) > 1 and first <= ids[1] < first + n_categories:
         ids[1] = first + (ids[1] - first + 1) % n_categories
     return ids
-
-
-@torch.no_grad()
-def teacher_forced_logits(model, ids, tokenizer) -> torch.Tensor:
-    """(len(ids) - 1, V) fp32 logits of ids[1:] given the prefix, one forward pass; a
-    grammar-state model also gets the state after each input id."""
-    state = (torch.from_numpy(id_states(tokenizer, ids)[None, :-1])
-             if model.cfg.grammar_state else None)
-    return model(torch.tensor([ids[:-1]]), state=state)[0].float()
-
-
-def token_nll(model, ids, tokenizer) -> np.ndarray:
-    """NLL of ids[1:] given the prefix."""
-    logits = teacher_forced_logits(model, ids, tokenizer)
-    return F.cross_entropy(logits, torch.tensor(ids[1:]), reduction="none").numpy()
 
 
 def summarize(model, tokenizer, sequences) -> dict:

@@ -209,6 +209,22 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     assert code != 0 and "none.ckpt" in err and "Traceback" not in err
 
 
+def test_generate_rerank_records_each_candidate_score(tmp_path, tiny_checkpoint):
+    samples = tmp_path / "samples"
+    code, out, err = run_cli("generate", tiny_checkpoint, "-n", "2", "--category", "table",
+                             "--rerank", "3", "--max-vertices", "8", "-q", "--no-render",
+                             "-o", samples)
+    assert code == 0, err
+    for i in range(2):
+        meta = json.loads((samples / f"sample_00{i}.ids.json").read_text())["sampling"]
+        assert meta["settings"]["rerank"] == 3 and meta["candidates"]["n"] == 3
+        assert meta["mean_nll"] == pytest.approx(min(meta["candidates"]["mean_nll"]),
+                                                 abs=1e-4)
+    code, _, err = run_cli("generate", tiny_checkpoint, "-n", "1", "--rerank", "0", "-o",
+                           tmp_path / "bad")
+    assert code != 0 and "rerank" in err and "Traceback" not in err
+
+
 def test_generate_every_category_and_evaluate_novelty(tmp_path, tiny_checkpoint):
     import json as _json
 

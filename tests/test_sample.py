@@ -137,6 +137,39 @@ def test_label_temperature_warms_only_the_labels(tokenizer, untrained):
         SampleSettings(label_temperature=0)
 
 
+def test_rerank_keeps_the_likeliest_candidate_of_each_group(tokenizer, untrained):
+    """rerank=k draws the n * k samples plain sampling draws with the same seed and keeps,
+    of each k consecutive ones, the one with the lowest mean NLL per drawn id under the
+    model's raw distribution (recomputed here from one plain forward pass each)."""
+    k, n = 3, 4
+    plain_settings = SampleSettings(max_tokens=120, min_vertices=2, batch_size=8, seed=3)
+    plain = sample(untrained, tokenizer, n * k, plain_settings, category=1, n_categories=4)
+    ranked = sample(untrained, tokenizer, n, replace(plain_settings, rerank=k), category=1,
+                    n_categories=4)
+    check(ranked, tokenizer)
+    scores = []
+    with torch.no_grad():
+        for s in plain:
+            logits = untrained(torch.tensor([s.ids[:-1]]))[0]
+            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
+                                                    reduction="none")
+            scores.append(float(nll[1:].mean()))  # the ids after BOS and the category
+    picks = [int(np.argmin(scores[g * k:(g + 1) * k])) for g in range(n)]
+    assert [s.ids for s in ranked] == [plain[g * k + i].ids for g, i in enumerate(picks)]
+    assert any(picks)  # not always the first candidate
+    for g, s in enumerate(ranked):
+        assert s.info["settings"]["rerank"] == k
+        assert s.info["candidates"]["n"] == k
+        assert np.allclose(s.info["candidates"]["mean_nll"], scores[g * k:(g + 1) * k],
+                           atol=1e-3)
+        assert s.info["mean_nll"] == pytest.approx(min(scores[g * k:(g + 1) * k]), abs=1e-3)
+    with pytest.raises(ValueError, match="rerank"):
+        SampleSettings(rerank=0)
+    with pytest.raises(ValueError, match="on_level"):
+        sample(untrained, tokenizer, 1, replace(plain_settings, rerank=2), category=1,
+               n_categories=4, on_level=lambda row, replay: None)
+
+
 def test_coarse_temperature_cools_only_the_coarse_levels(tokenizer, untrained):
     """Near zero below 3 vertices, the root and the first two splits are the model's
     argmax given the category (the same across seeds) while the finer splits still vary;
@@ -293,6 +326,9 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     info.sampling["label_temperature"] = 0.4
     assert settings_for(info).label_temperature == 0.4
     assert settings_for(info, label_temperature=0.6).label_temperature == 0.6
+    assert settings_for(info).rerank == 1  # checkpoints from before the option
+    info.sampling["rerank"] = 4
+    assert settings_for(info).rerank == 4 and settings_for(info, rerank=2).rerank == 2
     info.sampling.update(coarse_temperature=0.5, coarse_vertices=24)
     coarse = settings_for(info, coarse_vertices=12)
     assert (coarse.coarse_temperature, coarse.coarse_vertices) == (0.5, 12)
@@ -408,7 +444,7 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
     spec.loader.exec_module(study)
     parser = build_parser()
     values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100),
-              "coarse_vertices": ("24", 24)}
+              "coarse_vertices": ("24", 24), "rerank": ("4", 4)}
     for key in study.FLAGS:
         text, expected = values.get(key, ("0.5", 0.5))
         args = parser.parse_args(["generate", "model.ckpt", "-o", "out",

@@ -20,9 +20,10 @@ def cmd_refine(args):
     model, tokenizer, info = load_checkpoint(args.checkpoint, device=args.device)
     category, n_categories = resolve_category(args.category, info)
     penalties = info.penalties  # as in training
-    with tqdm(total=args.n, desc="refinements", unit="shape", disable=args.quiet) as bar:
-        result = refine_file(args.coarse, model, tokenizer, args.output, args.n,
-                             sample_settings(args, info, max_vertices=args.max_vertices),
+    settings = sample_settings(args, info, max_vertices=args.max_vertices)
+    with tqdm(total=args.n * settings.rerank, desc="refinements", unit="shape",
+              disable=args.quiet) as bar:
+        result = refine_file(args.coarse, model, tokenizer, args.output, args.n, settings,
                              penalties=penalties, category=category,
                              n_categories=n_categories, ratio=args.ratio,
                              pin=not args.move_input, pictures=not args.no_render,

@@ -110,6 +110,9 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--keep-eos", action=argparse.BooleanOptionalAction, default=None,
                    help="EOS is never cut by --top-k / --top-p, so the model's own stop "
                    "probability decides where a shape ends; default: the checkpoint's, else off")
+    p.add_argument("--rerank", type=int, metavar="K",
+                   help="draw K candidates per shape and keep the one the model rates "
+                   "likeliest (lowest mean NLL per drawn id); default: the checkpoint's, else 1")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)
     p.add_argument("--any-segmentation", action="store_true",
                    help="PSC models: also draw ids that BPE would have merged with the id "

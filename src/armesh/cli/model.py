@@ -62,7 +62,8 @@ def cmd_generate(args):
     settings = sample_settings(args, info, max_vertices=args.max_vertices,
                                min_vertices=args.min_vertices, stop_ratio=args.stop_ratio,
                                expected_vertices=args.expected_vertices)
-    with tqdm(total=args.n, desc="samples", unit="shape", disable=args.quiet) as bar:
+    with tqdm(total=args.n * settings.rerank, desc="samples" if settings.rerank == 1 else
+              "candidates", unit="shape", disable=args.quiet) as bar:
         samples = sample_categories(model, tokenizer, args.n, settings, categories,
                                     n_categories, device=args.device, progress=bar)
     summary = write_samples(samples, args.output, ratios, category_names=info.categories,

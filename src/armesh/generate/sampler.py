@@ -26,7 +26,9 @@ after sampling). A sequence that reaches its token budget inside a split is cut 
 its last complete split, where every prefix is a valid level of detail.
 
 Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
-`on_level(row, replay)` sees every level of detail as it is built. Models of the
+`on_level(row, replay)` sees every level of detail as it is built. `settings.rerank` K
+draws K candidates per shape this way and keeps the one the model rates likeliest
+(`armesh.generate.rank`). Models of the
 face-order tokenizers are sampled by `armesh.generate.face_sampler`.
 """
 
@@ -39,6 +41,7 @@ import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
+from armesh.generate.rank import best_of, mean_nll
 from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
@@ -71,7 +74,8 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 
 # what a checkpoint may set
 SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "label_temperature",
-                     "coarse_temperature", "coarse_vertices", "top_k", "top_p", "keep_eos")
+                     "coarse_temperature", "coarse_vertices", "top_k", "top_p", "keep_eos",
+                     "rerank")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
@@ -160,6 +164,12 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
     own work, grammar checks included ("grammar_s"), and the tokens made ("tokens")."""
     if category is not None and not 0 <= category < n_categories:
         raise ValueError(f"category {category} out of range (the model has {n_categories})")
+    if settings.rerank > 1:
+        if on_level is not None:
+            raise ValueError("on_level sees levels as they are built; with rerank > 1 the "
+                             "kept candidate is known only at the end")
+        return _ranked(model, tokenizer, n, settings, category, n_categories, device,
+                       progress, timing, prompt, pin_prompt)
     if isinstance(tokenizer, FaceTokenizer):
         if prompt is not None or on_level is not None:
             raise ValueError(f"prompts and levels of detail need a PSC model; this one "
@@ -184,6 +194,26 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
         if progress is not None:
             progress.update(len(rows))
     return _recorded(out, settings)
+
+
+def _ranked(model, tokenizer, n, settings, category, n_categories, device, progress,
+            timing, prompt, pin_prompt):
+    """`n` shapes, each the likeliest (by the model's own mean NLL per drawn id) of
+    `settings.rerank` consecutive candidates of plain sampling with the same seed."""
+    k = settings.rerank
+    candidates = sample(model, tokenizer, n * k, replace(settings, rerank=1), category,
+                        n_categories, device, progress=progress, timing=timing,
+                        prompt=prompt, pin_prompt=pin_prompt)
+    start = 1 + (category is not None) + (0 if prompt is None else len(prompt))
+    scores = [mean_nll(model, made.ids, tokenizer, start) for made in candidates]
+    for made, score in zip(candidates, scores):
+        made.info["mean_nll"] = score
+    kept = best_of(candidates, scores, k)
+    for i, made in enumerate(kept):
+        group = scores[i * k:(i + 1) * k]
+        made.info["candidates"] = {"n": k, "mean_nll": [round(v, 4) if np.isfinite(v) else None
+                                                        for v in group]}
+    return _recorded(kept, settings)
 
 
 def _recorded(samples, settings):

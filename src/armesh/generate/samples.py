@@ -52,6 +52,9 @@ class SampleSettings:
     min_vertices: int = 0  # EOS is not allowed before a shape has this many vertices (PSC)
     stop_ratio: float | None = None  # stop at this fraction of `expected_vertices` (PSC)
     expected_vertices: int | None = None  # e.g. the training shapes' mean vertex count
+    # draw this many candidates per shape and keep the one the model rates likeliest
+    # (lowest mean NLL per drawn id: `armesh.generate.rank`); 1: plain sampling
+    rerank: int = 1
     seed: int = 0
     batch_size: int = 64
     bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
@@ -70,6 +73,8 @@ class SampleSettings:
             raise ValueError("coarse_temperature must be > 0")
         if self.coarse_vertices < 0:
             raise ValueError("coarse_vertices must be >= 0")
+        if self.rerank < 1:
+            raise ValueError("rerank must be >= 1 (candidates per shape)")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
         if self.stop_ratio is not None:

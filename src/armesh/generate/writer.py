@@ -29,6 +29,9 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
         meta = {**(sampling_meta or {}), "category": category, "stop": s.stop}
         if "settings" in s.info:  # drawn by the sampler (reference shapes have none)
             meta["settings"] = s.info["settings"]
+        if "candidates" in s.info:  # sample-and-rank: the kept one and its group's scores
+            meta["mean_nll"] = s.info["mean_nll"]
+            meta["candidates"] = s.info["candidates"]
         lod = s.psc.lod if s.psc is not None else s.lod
         if s.psc is not None:
             s.psc.meta["sampling"] = meta

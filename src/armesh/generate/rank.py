@@ -1,0 +1,58 @@
+"""Sample-and-rank: draw several candidates per shape, keep the one the model itself
+rates likeliest.
+
+Why: issue 10 measured that a model rates its own constrained samples far less likely
+than real sequences (4.2 against 2.4 nats per id), the gap sitting in the topology
+labels the grammar forced on it, and that a sample's mean NLL per id ranks its distance
+to the training shapes (Spearman 0.45 within a category, 384 val samples; report section
+18). The score is the model's raw distribution (temperature 1, no filter, no grammar
+mask), teacher-forced over the ids a sampler drew; it uses no reference shape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from armesh.tokens.state import id_states
+
+__all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "best_of"]
+
+
+@torch.no_grad()
+def teacher_forced_logits(model, ids, tokenizer) -> torch.Tensor:
+    """(len(ids) - 1, V) fp32 logits of ids[1:] given the prefix, one forward pass; a
+    grammar-state model also gets the state after each input id."""
+    ids = [int(t) for t in ids]
+    device = next(model.parameters()).device
+    state = (torch.from_numpy(id_states(tokenizer, ids)[None, :-1]).to(device)
+             if model.cfg.grammar_state else None)
+    return model(torch.tensor([ids[:-1]], device=device), state=state)[0].float()
+
+
+def token_nll(model, ids, tokenizer) -> np.ndarray:
+    """NLL (nats) of each of ids[1:] given the ids before it."""
+    logits = teacher_forced_logits(model, ids, tokenizer)
+    target = torch.tensor([int(t) for t in ids[1:]], device=logits.device)
+    return F.cross_entropy(logits, target, reduction="none").cpu().numpy()
+
+
+def mean_nll(model, ids, tokenizer, start: int) -> float:
+    """Mean NLL per id of ids[start:] (the drawn ids: after BOS, category and prompt);
+    inf where nothing was drawn (a candidate cut back to its prompt ranks last)."""
+    if start < 1:
+        raise ValueError(f"start {start}: ids[0] (BOS) has no prediction")
+    if start >= len(ids):
+        return float("inf")
+    return float(token_nll(model, ids, tokenizer)[start - 1:].mean())
+
+
+def best_of(candidates: list, scores, k: int) -> list:
+    """Of `candidates` in consecutive groups of `k`, the one with the lowest score in
+    each group (ties: the first)."""
+    if k < 1 or len(candidates) % k or len(scores) != len(candidates):
+        raise ValueError(f"{len(candidates)} candidates / {len(scores)} scores do not form "
+                         f"groups of {k}")
+    scores = np.asarray(scores, dtype=float).reshape(-1, k)
+    return [candidates[g * k + int(i)] for g, i in enumerate(scores.argmin(axis=1))]
