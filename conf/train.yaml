@@ -23,6 +23,7 @@ sampling:                # armesh generate / refine's defaults for this model (k
   top_p: null
   keep_eos: false        # true: EOS is never cut by top_k / top_p (the model's stop probability decides)
   rerank: 1              # candidates drawn per shape; the model's likeliest is kept (1: plain sampling)
+  rerank_branch: 0       # PSC models: the candidates share one draw up to this many vertices (0: whole draws)
 
 module:
   _target_: armesh.model.module.ARMeshLM

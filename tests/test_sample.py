@@ -170,6 +170,32 @@ def test_rerank_keeps_the_likeliest_candidate_of_each_group(tokenizer, untrained
                n_categories=4, on_level=lambda row, replay: None)
 
 
+def test_rerank_branch_continues_one_shared_draw(tokenizer, untrained):
+    """With rerank_branch N every kept shape begins with the draw plain sampling makes up
+    to N vertices (same seed), and is the likeliest of its k continuations."""
+    k, n, branch = 3, 4, 4
+    base = SampleSettings(max_tokens=160, min_vertices=8, batch_size=8, seed=5)
+    trunks = sample(untrained, tokenizer, n, replace(base, max_vertices=branch), category=2,
+                    n_categories=4)
+    ranked = sample(untrained, tokenizer, n, replace(base, rerank=k, rerank_branch=branch),
+                    category=2, n_categories=4)
+    check(ranked, tokenizer)
+    with torch.no_grad():
+        for trunk, s in zip(trunks, ranked):
+            assert trunk.stop == "vertices" and s.psc.n_vertices > branch
+            assert s.ids[:len(trunk.ids) - 1] == trunk.ids[:-1]  # the trunk, its EOS dropped
+            assert s.info["candidates"]["n"] == k
+            logits = untrained(torch.tensor([s.ids[:-1]]))[0]
+            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
+                                                    reduction="none")
+            assert float(nll[1:].mean()) == pytest.approx(
+                min(s.info["candidates"]["mean_nll"]), abs=1e-3)
+    assert len({tuple(s.ids) for s in ranked}) == n
+    with pytest.raises(ValueError, match="rerank_branch"):
+        sample(untrained, tokenizer, 1, replace(base, rerank=2, rerank_branch=3), category=2,
+               n_categories=4, prompt=ranked[0].ids[2:len(trunks[0].ids) - 1])
+
+
 def test_coarse_temperature_cools_only_the_coarse_levels(tokenizer, untrained):
     """Near zero below 3 vertices, the root and the first two splits are the model's
     argmax given the category (the same across seeds) while the finer splits still vary;
@@ -329,6 +355,7 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     assert settings_for(info).rerank == 1  # checkpoints from before the option
     info.sampling["rerank"] = 4
     assert settings_for(info).rerank == 4 and settings_for(info, rerank=2).rerank == 2
+    assert settings_for(info).rerank_branch == 0
     info.sampling.update(coarse_temperature=0.5, coarse_vertices=24)
     coarse = settings_for(info, coarse_vertices=12)
     assert (coarse.coarse_temperature, coarse.coarse_vertices) == (0.5, 12)
@@ -444,7 +471,7 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
     spec.loader.exec_module(study)
     parser = build_parser()
     values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100),
-              "coarse_vertices": ("24", 24), "rerank": ("4", 4)}
+              "coarse_vertices": ("24", 24), "rerank": ("4", 4), "rerank_branch": ("24", 24)}
     for key in study.FLAGS:
         text, expected = values.get(key, ("0.5", 0.5))
         args = parser.parse_args(["generate", "model.ckpt", "-o", "out",

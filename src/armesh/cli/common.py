@@ -113,6 +113,9 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--rerank", type=int, metavar="K",
                    help="draw K candidates per shape and keep the one the model rates "
                    "likeliest (lowest mean NLL per drawn id); default: the checkpoint's, else 1")
+    p.add_argument("--rerank-branch", type=int, metavar="N",
+                   help="PSC models, with --rerank: the candidates share one draw up to N "
+                   "vertices and branch there; default: the checkpoint's, else 0 (whole draws)")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)
     p.add_argument("--any-segmentation", action="store_true",
                    help="PSC models: also draw ids that BPE would have merged with the id "

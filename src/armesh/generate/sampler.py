@@ -27,7 +27,8 @@ its last complete split, where every prefix is a valid level of detail.
 
 Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
 `on_level(row, replay)` sees every level of detail as it is built. `settings.rerank` K
-draws K candidates per shape this way and keeps the one the model rates likeliest
+draws K candidates per shape this way (whole draws, or continuations of one draw up to
+`settings.rerank_branch` vertices) and keeps the one the model rates likeliest
 (`armesh.generate.rank`). Models of the
 face-order tokenizers are sampled by `armesh.generate.face_sampler`.
 """
@@ -75,7 +76,7 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 # what a checkpoint may set
 SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "label_temperature",
                      "coarse_temperature", "coarse_vertices", "top_k", "top_p", "keep_eos",
-                     "rerank")
+                     "rerank", "rerank_branch")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
@@ -199,21 +200,52 @@ def sample(model, tokenizer, n: int, settings: SampleSettings = SampleSettings()
 def _ranked(model, tokenizer, n, settings, category, n_categories, device, progress,
             timing, prompt, pin_prompt):
     """`n` shapes, each the likeliest (by the model's own mean NLL per drawn id) of
-    `settings.rerank` consecutive candidates of plain sampling with the same seed."""
-    k = settings.rerank
-    candidates = sample(model, tokenizer, n * k, replace(settings, rerank=1), category,
-                        n_categories, device, progress=progress, timing=timing,
-                        prompt=prompt, pin_prompt=pin_prompt)
+    `settings.rerank` candidates: consecutive draws of plain sampling with the same seed,
+    or, with `settings.rerank_branch`, continuations of one shared draw."""
+    k, plain = settings.rerank, replace(settings, rerank=1, rerank_branch=0)
     start = 1 + (category is not None) + (0 if prompt is None else len(prompt))
-    scores = [mean_nll(model, made.ids, tokenizer, start) for made in candidates]
-    for made, score in zip(candidates, scores):
-        made.info["mean_nll"] = score
-    kept = best_of(candidates, scores, k)
-    for i, made in enumerate(kept):
-        group = scores[i * k:(i + 1) * k]
-        made.info["candidates"] = {"n": k, "mean_nll": [round(v, 4) if np.isfinite(v) else None
-                                                        for v in group]}
+    if settings.rerank_branch:
+        if prompt is not None:
+            raise ValueError("rerank_branch continues a shared draw as a prompt; it does "
+                             "not combine with a prompt of its own")
+        groups = _branched(model, tokenizer, n, plain, k, settings.rerank_branch, category,
+                           n_categories, device, progress, timing)
+    else:
+        candidates = sample(model, tokenizer, n * k, plain, category, n_categories, device,
+                            progress=progress, timing=timing, prompt=prompt,
+                            pin_prompt=pin_prompt)
+        groups = [candidates[g * k:(g + 1) * k] for g in range(n)]
+    kept = []
+    for group in groups:
+        scores = [mean_nll(model, made.ids, tokenizer, start) for made in group]
+        made = best_of(group, scores, len(group))[0]
+        made.info["mean_nll"] = min(scores)
+        made.info["candidates"] = {"n": len(group), "mean_nll": [
+            round(v, 4) if np.isfinite(v) else None for v in scores]}
+        kept.append(made)
     return _recorded(kept, settings)
+
+
+def _branched(model, tokenizer, n, plain, k, branch, category, n_categories, device,
+              progress, timing) -> list[list[Sample]]:
+    """Per shape, one draw up to `branch` vertices (a trunk) and `k` continuations of it;
+    a trunk that ended before the branch (EOS, budget, a lower vertex cap) is its own
+    only candidate."""
+    cap = plain.max_vertices
+    trunks = sample(model, tokenizer, n, replace(plain, max_vertices=min(cap or branch, branch)),
+                    category, n_categories, device, timing=timing)
+    groups = []
+    for i, trunk in enumerate(trunks):
+        if trunk.stop != "vertices" or (cap and cap <= branch):
+            groups.append([trunk])
+        else:  # the trunk's ids after BOS and category, its EOS dropped
+            seed = int(np.random.SeedSequence([plain.seed, i]).generate_state(1)[0])
+            groups.append(sample(model, tokenizer, k, replace(plain, seed=seed), category,
+                                 n_categories, device, timing=timing,
+                                 prompt=trunk.ids[1 + (category is not None):-1]))
+        if progress is not None:
+            progress.update(k)
+    return groups
 
 
 def _recorded(samples, settings):

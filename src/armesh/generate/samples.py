@@ -55,6 +55,10 @@ class SampleSettings:
     # draw this many candidates per shape and keep the one the model rates likeliest
     # (lowest mean NLL per drawn id: `armesh.generate.rank`); 1: plain sampling
     rerank: int = 1
+    # PSC models, with rerank > 1: the K candidates share one draw up to this many
+    # vertices and branch there (the coarse levels, which decide what the shape is, keep
+    # plain sampling's distribution; the ranking picks among the details); 0: K whole draws
+    rerank_branch: int = 0
     seed: int = 0
     batch_size: int = 64
     bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
@@ -75,6 +79,8 @@ class SampleSettings:
             raise ValueError("coarse_vertices must be >= 0")
         if self.rerank < 1:
             raise ValueError("rerank must be >= 1 (candidates per shape)")
+        if self.rerank_branch < 0:
+            raise ValueError("rerank_branch must be >= 0 (vertices)")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
         if self.stop_ratio is not None:
