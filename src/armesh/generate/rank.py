@@ -5,8 +5,10 @@ Why: issue 10 measured that a model rates its own constrained samples far less l
 than real sequences (4.2 against 2.4 nats per id), the gap sitting in the topology
 labels the grammar forced on it, and that a sample's mean NLL per id ranks its distance
 to the training shapes (Spearman 0.45 within a category, 384 val samples; report section
-18). The score is the model's raw distribution (temperature 1, no filter, no grammar
-mask), teacher-forced over the ids a sampler drew; it uses no reference shape.
+18 of experiments/results/procedural_generalize.md). The score is the model's raw
+distribution (temperature 1, no filter, no grammar mask), teacher-forced over the ids a
+sampler drew; it uses no reference shape. Measured there: 4 candidates bring samples
+nearer the data and cleaner, but favour the model's commonest shapes (less variety).
 """
 
 from __future__ import annotations
