@@ -57,7 +57,8 @@ class SampleSettings:
     rerank: int = 1
     # PSC models, with rerank > 1: the K candidates share one draw up to this many
     # vertices and branch there (the coarse levels, which decide what the shape is, keep
-    # plain sampling's distribution; the ranking picks among the details); 0: K whole draws
+    # plain sampling's distribution; the ranking picks among the details: report section
+    # 18 measured that this keeps the variety and gives up most of the gain); 0: K whole draws
     rerank_branch: int = 0
     seed: int = 0
     batch_size: int = 64
