@@ -19,7 +19,7 @@ import torch.nn.functional as F
 
 from armesh.tokens.state import id_states
 
-__all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "best_of"]
+__all__ = ["teacher_forced_logits", "token_nll", "mean_nll"]
 
 
 @torch.no_grad()
@@ -49,12 +49,3 @@ def mean_nll(model, ids, tokenizer, start: int) -> float:
         return float("inf")
     return float(token_nll(model, ids, tokenizer)[start - 1:].mean())
 
-
-def best_of(candidates: list, scores, k: int) -> list:
-    """Of `candidates` in consecutive groups of `k`, the one with the lowest score in
-    each group (ties: the first)."""
-    if k < 1 or len(candidates) % k or len(scores) != len(candidates):
-        raise ValueError(f"{len(candidates)} candidates / {len(scores)} scores do not form "
-                         f"groups of {k}")
-    scores = np.asarray(scores, dtype=float).reshape(-1, k)
-    return [candidates[g * k + int(i)] for g, i in enumerate(scores.argmin(axis=1))]

@@ -42,7 +42,7 @@ import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
-from armesh.generate.rank import best_of, mean_nll
+from armesh.generate.rank import mean_nll
 from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
@@ -203,13 +203,14 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
     `settings.rerank` candidates: consecutive draws of plain sampling with the same seed,
     or, with `settings.rerank_branch`, continuations of one shared draw."""
     k, plain = settings.rerank, replace(settings, rerank=1, rerank_branch=0)
-    start = 1 + (category is not None) + (0 if prompt is None else len(prompt))
+    header = 1 + (category is not None)  # BOS [category]
+    start = header + (0 if prompt is None else len(prompt))
     if settings.rerank_branch:
         if prompt is not None:
             raise ValueError("rerank_branch continues a shared draw as a prompt; it does "
                              "not combine with a prompt of its own")
         groups = _branched(model, tokenizer, n, plain, k, settings.rerank_branch, category,
-                           n_categories, device, progress, timing)
+                           n_categories, device, progress, timing, header)
     else:
         candidates = sample(model, tokenizer, n * k, plain, category, n_categories, device,
                             progress=progress, timing=timing, prompt=prompt,
@@ -218,8 +219,9 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
     kept = []
     for group in groups:
         scores = [mean_nll(model, made.ids, tokenizer, start) for made in group]
-        made = best_of(group, scores, len(group))[0]
-        made.info["mean_nll"] = min(scores)
+        best = int(np.argmin(scores))  # ties: the first
+        made = group[best]
+        made.info["mean_nll"] = scores[best]
         made.info["candidates"] = {"n": len(group), "mean_nll": [
             round(v, 4) if np.isfinite(v) else None for v in scores]}
         kept.append(made)
@@ -227,7 +229,7 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
 
 
 def _branched(model, tokenizer, n, plain, k, branch, category, n_categories, device,
-              progress, timing) -> list[list[Sample]]:
+              progress, timing, header) -> list[list[Sample]]:
     """Per shape, one draw up to `branch` vertices (a trunk) and `k` continuations of it;
     a trunk that ended before the branch (EOS, budget, a lower vertex cap) is its own
     only candidate."""
@@ -238,11 +240,11 @@ def _branched(model, tokenizer, n, plain, k, branch, category, n_categories, dev
     for i, trunk in enumerate(trunks):
         if trunk.stop != "vertices" or (cap and cap <= branch):
             groups.append([trunk])
-        else:  # the trunk's ids after BOS and category, its EOS dropped
+        else:  # the trunk's ids after the header, its EOS dropped
             seed = int(np.random.SeedSequence([plain.seed, i]).generate_state(1)[0])
             groups.append(sample(model, tokenizer, k, replace(plain, seed=seed), category,
                                  n_categories, device, timing=timing,
-                                 prompt=trunk.ids[1 + (category is not None):-1]))
+                                 prompt=trunk.ids[header:-1]))
         if progress is not None:
             progress.update(k)
     return groups
