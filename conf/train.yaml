@@ -24,6 +24,7 @@ sampling:                # armesh generate / refine's defaults for this model (k
   keep_eos: false        # true: EOS is never cut by top_k / top_p (the model's stop probability decides)
   rerank: 1              # candidates drawn per shape; the model's likeliest is kept (1: plain sampling)
   rerank_branch: 0       # PSC models: the candidates share one draw up to this many vertices (0: whole draws)
+  rerank_spread: 0.0     # pick from the whole pool, refusing shapes nearer than this quantile of its distances (0: per shape)
 
 module:
   _target_: armesh.model.module.ARMeshLM

@@ -223,6 +223,18 @@ def test_generate_rerank_records_each_candidate_score(tmp_path, tiny_checkpoint)
     code, _, err = run_cli("generate", tiny_checkpoint, "-n", "1", "--rerank", "0", "-o",
                            tmp_path / "bad")
     assert code != 0 and "rerank" in err and "Traceback" not in err
+    spread = tmp_path / "spread"
+    code, _, err = run_cli("generate", tiny_checkpoint, "-n", "2", "--category", "table",
+                           "--rerank", "2", "--rerank-spread", "0.5", "--max-vertices", "8",
+                           "-q", "--no-render", "-o", spread)
+    assert code == 0, err
+    metas = [json.loads((spread / f"sample_00{i}.ids.json").read_text())["sampling"]
+             for i in range(2)]
+    assert all(m["candidates"]["n"] == 4 and m["candidates"]["spread"] == 0.5 for m in metas)
+    assert sorted(m["candidates"]["rank"] for m in metas)[0] == 0  # the likeliest is kept
+    code, _, err = run_cli("generate", tiny_checkpoint, "-n", "1", "--rerank", "2",
+                           "--rerank-spread", "1.5", "-o", tmp_path / "bad")
+    assert code != 0 and "rerank_spread" in err and "Traceback" not in err
 
 
 def test_generate_every_category_and_evaluate_novelty(tmp_path, tiny_checkpoint):

@@ -196,6 +196,68 @@ def test_rerank_branch_continues_one_shared_draw(tokenizer, untrained):
                n_categories=4, prompt=ranked[0].ids[2:len(trunks[0].ids) - 1])
 
 
+def test_spread_pick_refuses_candidates_near_a_kept_one():
+    """Two tight pairs and a loner: in score order, a candidate within tau of a kept one
+    is refused; a pass that ends short fills up with the refused, lowest score first."""
+    from armesh.generate.rank import spread_pick
+    at = np.array([0.0, 0.1, 5.0, 5.1, 9.0])
+    distances = np.abs(at[:, None] - at[None, :])
+    scores = [0.3, 0.1, 0.2, 0.5, np.inf]  # the loner was cut back to its prompt
+    kept, tau = spread_pick(scores, distances, 3, 0.2)
+    assert tau == pytest.approx(np.quantile(distances[np.triu_indices(5, 1)], 0.2))
+    assert 0.1 < tau < 4 and kept == [1, 2, 4]  # 0 and 3 lie within tau of 1 and 2
+    assert spread_pick(scores, distances, 4, 0.2)[0] == [1, 2, 4, 0]  # filled: 0 before 3
+    assert spread_pick(scores, distances, 3, 0.0)[0] == [1, 2, 0]  # tau = the closest pair
+    for bad in ({"n": 6, "quantile": 0.2}, {"n": 3, "quantile": 1.0}):
+        with pytest.raises(ValueError, match="spread_pick"):
+            spread_pick(scores, distances, **bad)
+
+
+def test_rerank_spread_picks_the_pool_apart(tokenizer, untrained, tmp_path, monkeypatch):
+    """rerank_spread q keeps, of the n * k draws plain sampling makes with the same seed,
+    the n that spread_pick keeps under scores recomputed here from one plain forward pass
+    each, in draw order; each records its rank, the pool's size and the threshold. The
+    study script that compares pickers on one written pool keeps the same ones."""
+    from armesh.generate.rank import candidate_distances, spread_pick
+    k, n, q = 3, 4, 0.5
+    base = SampleSettings(max_tokens=120, min_vertices=2, batch_size=8, seed=3)
+    plain = sample(untrained, tokenizer, n * k, base, category=1, n_categories=4)
+    spread = sample(untrained, tokenizer, n, replace(base, rerank=k, rerank_spread=q),
+                    category=1, n_categories=4)
+    check(spread, tokenizer)
+    scores = []
+    with torch.no_grad():
+        for s in plain:
+            logits = untrained(torch.tensor([s.ids[:-1]]))[0]
+            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
+                                                    reduction="none")
+            scores.append(float(nll[1:].mean()))
+    distances = candidate_distances([s.lod() for s in plain])
+    kept, tau = spread_pick(scores, distances, n, q)
+    assert [s.ids for s in spread] == [plain[i].ids for i in sorted(kept)]
+    assert sorted(kept) != sorted(np.argsort(scores)[:n].tolist())  # not the n likeliest
+    for s, i in zip(spread, sorted(kept)):
+        assert s.info["settings"]["rerank_spread"] == q
+        assert s.info["candidates"]["n"] == n * k and s.info["candidates"]["tau"] == tau
+        assert s.info["candidates"]["rank"] == int(np.argsort(scores).tolist().index(i))
+        assert s.info["mean_nll"] == pytest.approx(scores[i], abs=1e-3)
+    from armesh.generate.writer import write_samples
+    rows = write_samples(plain, tmp_path, ratios=[1.0], category_names=["c0", "c1", "c2", "c3"],
+                         pictures=False)
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments"))
+    study = importlib.import_module("pool_picks")
+    chosen = study.picks(rows, scores, tmp_path, n, k, [q])
+    assert chosen[f"spread-{q:g}"] == sorted(kept)
+    grouped = sample(untrained, tokenizer, n, replace(base, rerank=k), category=1,
+                     n_categories=4)
+    assert [plain[i].ids for i in chosen["group"]] == [s.ids for s in grouped]
+    with pytest.raises(ValueError, match="rerank_spread"):
+        SampleSettings(rerank_spread=1.0)
+    with pytest.raises(ValueError, match="rerank_spread"):
+        sample(untrained, tokenizer, 1, replace(base, rerank=2, rerank_spread=q,
+                                                rerank_branch=3), category=1, n_categories=4)
+
+
 def test_coarse_temperature_cools_only_the_coarse_levels(tokenizer, untrained):
     """Near zero below 3 vertices, the root and the first two splits are the model's
     argmax given the category (the same across seeds) while the finer splits still vary;
@@ -356,6 +418,7 @@ def test_checkpoint_sampling_defaults_yield_to_given_options():
     info.sampling["rerank"] = 4
     assert settings_for(info).rerank == 4 and settings_for(info, rerank=2).rerank == 2
     assert settings_for(info).rerank_branch == 0
+    assert settings_for(info).rerank_spread == 0.0
     info.sampling.update(coarse_temperature=0.5, coarse_vertices=24)
     coarse = settings_for(info, coarse_vertices=12)
     assert (coarse.coarse_temperature, coarse.coarse_vertices) == (0.5, 12)
@@ -471,7 +534,8 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
     spec.loader.exec_module(study)
     parser = build_parser()
     values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100),
-              "coarse_vertices": ("24", 24), "rerank": ("4", 4), "rerank_branch": ("24", 24)}
+              "coarse_vertices": ("24", 24), "rerank": ("4", 4), "rerank_branch": ("24", 24),
+              "rerank_spread": ("0.25", 0.25)}
     for key in study.FLAGS:
         text, expected = values.get(key, ("0.5", 0.5))
         args = parser.parse_args(["generate", "model.ckpt", "-o", "out",

@@ -121,7 +121,7 @@ def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, da
                              "label_temperature": None, "coarse_temperature": None,
                              "coarse_vertices": 0, "top_k": None, "top_p": 0.9,
                              "keep_eos": False, "rerank": 1,
-                             "rerank_branch": 0}
+                             "rerank_branch": 0, "rerank_spread": 0.0}
     model, tokenizer, _ = load_checkpoint(last)
     assert tokenizer.sha256 == info.tokenizer_sha256
     hparams = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]

@@ -116,6 +116,11 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--rerank-branch", type=int, metavar="N",
                    help="PSC models, with --rerank: the candidates share one draw up to N "
                    "vertices and branch there; default: the checkpoint's, else 0 (whole draws)")
+    p.add_argument("--rerank-spread", type=float, metavar="Q",
+                   help="with --rerank K: pick the shapes from all n x K candidates of a "
+                   "category, likeliest first, refusing one nearer (Chamfer) to a kept one "
+                   "than the Q quantile of the candidates' pairwise distances; default: the "
+                   "checkpoint's, else 0 (each shape's likeliest of its own K)")
     p.add_argument("--max-tokens", type=int, help=max_tokens_help)
     p.add_argument("--any-segmentation", action="store_true",
                    help="PSC models: also draw ids that BPE would have merged with the id "

@@ -17,9 +17,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from armesh.eval.metrics import chamfer_matrix, sample_point_clouds
 from armesh.tokens.state import id_states
 
-__all__ = ["teacher_forced_logits", "token_nll", "mean_nll"]
+__all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "candidate_distances",
+           "spread_pick"]
 
 
 @torch.no_grad()
@@ -49,3 +51,32 @@ def mean_nll(model, ids, tokenizer, start: int) -> float:
         return float("inf")
     return float(token_nll(model, ids, tokenizer)[start - 1:].mean())
 
+
+
+def candidate_distances(complexes, points: int = 2048) -> np.ndarray:
+    """(m, m) Chamfer distances between the complexes, sampled as `armesh evaluate`'s
+    novelty samples them (normalized, seeds by content: equal shapes lie at 0)."""
+    clouds = sample_point_clouds(complexes, n=points, by_content=True)
+    return chamfer_matrix(clouds).numpy()
+
+
+def spread_pick(scores, distances, n: int, quantile: float) -> tuple[list[int], float]:
+    """(indices of `n` candidates, tau): the candidates in order of `scores` (lowest
+    first, ties in index order), each kept unless its distance to one already kept is
+    below tau, the `quantile` of the pool's pairwise distances; a pass that ends with
+    fewer than `n` fills up with the refused ones, again lowest score first."""
+    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
+    m = len(scores)
+    if not 0 < n <= m or distances.shape != (m, m):
+        raise ValueError(f"spread_pick: {n} of {m} candidates with a {distances.shape} "
+                         "distance matrix")
+    if not 0 <= quantile < 1:
+        raise ValueError(f"spread_pick: quantile {quantile} outside [0, 1)")
+    pairs = distances[np.triu_indices(m, 1)]
+    tau = float(np.quantile(pairs, quantile)) if len(pairs) else 0.0
+    kept, refused = [], []
+    for i in np.argsort(scores, kind="stable"):
+        if len(kept) == n:
+            break
+        (refused if kept and distances[i, kept].min() < tau else kept).append(int(i))
+    return kept + refused[:n - len(kept)], tau

@@ -29,7 +29,8 @@ Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
 `on_level(row, replay)` sees every level of detail as it is built. `settings.rerank` K
 draws K candidates per shape this way (whole draws, or continuations of one draw up to
 `settings.rerank_branch` vertices) and keeps the one the model rates likeliest
-(`armesh.generate.rank`). Models of the
+(`armesh.generate.rank`), or, with `settings.rerank_spread`, picks the n from the whole
+pool so that no two kept shapes lie too close. Models of the
 face-order tokenizers are sampled by `armesh.generate.face_sampler`.
 """
 
@@ -42,7 +43,7 @@ import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
-from armesh.generate.rank import mean_nll
+from armesh.generate.rank import candidate_distances, mean_nll, spread_pick
 from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
@@ -76,7 +77,7 @@ def resolve_category(name: str | None, info: CheckpointInfo) -> tuple[int | None
 # what a checkpoint may set
 SAMPLING_DEFAULTS = ("temperature", "geometry_temperature", "label_temperature",
                      "coarse_temperature", "coarse_vertices", "top_k", "top_p", "keep_eos",
-                     "rerank", "rerank_branch")
+                     "rerank", "rerank_branch", "rerank_spread")
 
 
 def settings_for(info: CheckpointInfo, **given) -> SampleSettings:
@@ -201,10 +202,14 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
             timing, prompt, pin_prompt):
     """`n` shapes, each the likeliest (by the model's own mean NLL per drawn id) of
     `settings.rerank` candidates: consecutive draws of plain sampling with the same seed,
-    or, with `settings.rerank_branch`, continuations of one shared draw."""
-    k, plain = settings.rerank, replace(settings, rerank=1, rerank_branch=0)
+    or, with `settings.rerank_branch`, continuations of one shared draw; with
+    `settings.rerank_spread`, the pool's `n` likeliest that keep their distance."""
+    k, plain = settings.rerank, replace(settings, rerank=1, rerank_branch=0, rerank_spread=0.0)
     header = 1 + (category is not None)  # BOS [category]
     start = header + (0 if prompt is None else len(prompt))
+    if settings.rerank_spread and settings.rerank_branch:
+        raise ValueError("rerank_spread picks among whole draws; it does not combine with "
+                         "rerank_branch")
     if settings.rerank_branch:
         if prompt is not None:
             raise ValueError("rerank_branch continues a shared draw as a prompt; it does "
@@ -215,6 +220,9 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
         candidates = sample(model, tokenizer, n * k, plain, category, n_categories, device,
                             progress=progress, timing=timing, prompt=prompt,
                             pin_prompt=pin_prompt)
+        if settings.rerank_spread:
+            return _recorded(_spread(model, tokenizer, candidates, n, settings.rerank_spread,
+                                     start), settings)
         groups = [candidates[g * k:(g + 1) * k] for g in range(n)]
     kept = []
     for group in groups:
@@ -226,6 +234,24 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
             round(v, 4) if np.isfinite(v) else None for v in scores]}
         kept.append(made)
     return _recorded(kept, settings)
+
+
+def _spread(model, tokenizer, pool, n, quantile, start) -> list[Sample]:
+    """`spread_pick`'s `n` of the pool, in draw order; each records its rank by score,
+    the pool's size and the distance threshold."""
+    scores = [mean_nll(model, made.ids, tokenizer, start) for made in pool]
+    picks, tau = spread_pick(scores, candidate_distances([made.lod() for made in pool]), n,
+                             quantile)
+    by_score = np.argsort(scores, kind="stable")
+    rank = {int(i): r for r, i in enumerate(by_score)}
+    kept = []
+    for i in sorted(picks):
+        made = pool[i]
+        made.info["mean_nll"] = scores[i]
+        made.info["candidates"] = {"n": len(pool), "rank": rank[i], "spread": quantile,
+                                   "tau": tau}
+        kept.append(made)
+    return kept
 
 
 def _branched(model, tokenizer, n, plain, k, branch, category, n_categories, device,

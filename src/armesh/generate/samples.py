@@ -60,6 +60,11 @@ class SampleSettings:
     # plain sampling's distribution; the ranking picks among the details: report section
     # 18 measured that this keeps the variety and gives up most of the gain); 0: K whole draws
     rerank_branch: int = 0
+    # with rerank K > 1: pick the n shapes from all n x K candidates of a call (one
+    # category) in order of the model's score, refusing a candidate whose Chamfer distance
+    # to one already kept is below this quantile of the candidates' pairwise distances
+    # (`armesh.generate.rank.spread_pick`); 0: each shape's likeliest of its own K
+    rerank_spread: float = 0.0
     seed: int = 0
     batch_size: int = 64
     bound: float | None = None  # every coordinate within [-bound, bound] (the grammar's)
@@ -82,6 +87,8 @@ class SampleSettings:
             raise ValueError("rerank must be >= 1 (candidates per shape)")
         if self.rerank_branch < 0:
             raise ValueError("rerank_branch must be >= 0 (vertices)")
+        if not 0 <= self.rerank_spread < 1:
+            raise ValueError("rerank_spread must lie in [0, 1) (a quantile)")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
         if self.stop_ratio is not None:

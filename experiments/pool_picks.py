@@ -1,0 +1,125 @@
+"""Sample-and-rank pickers compared on ONE pool of candidates, on the VALIDATION split.
+
+    python experiments/pool_picks.py CKPT --cache CACHE -o DIR [-n 64 --rerank 4 \
+        --spread 0.1 --spread 0.25 --reference-per-category 16] [--setting top_p=0.9]
+
+`armesh generate -n n*K` draws the pool once (DIR/pool: per category the n/4 * K draws
+that `--rerank K` draws with the same seed); then each picker keeps n of it and is
+evaluated like `experiments/sampling_settings.py` does (against the cache's val split,
+novelty against its train split): `group` keeps each K consecutive draws' likeliest
+(what `--rerank K` keeps), `spread-Q` what `--rerank K --rerank-spread Q` keeps
+(`armesh.generate.rank.spread_pick`). Drawing the pool once instead of once per picker
+saves K-1 of every K sampling minutes. A rerun keeps what is already written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+from sampling_settings import flag_args, parse_setting, run, subset_args, table
+
+from armesh.generate.rank import candidate_distances, mean_nll, spread_pick
+from armesh.geometry.psc import PSC
+from armesh.model.checkpoint import load_checkpoint
+
+SUFFIXES = (".psc.jsonl", ".ids.json", "_r100.obj", ".html")
+
+
+def pool_scores(checkpoint: Path, pool: Path, rows: list[dict]) -> list[float]:
+    """Each pool sample's mean NLL per drawn id (after BOS and its category), as the
+    sampler scores candidates."""
+    model, tokenizer, _ = load_checkpoint(checkpoint)
+    model.eval()
+    scores = []
+    for row in rows:
+        ids = json.loads((pool / f"sample_{row['sample']:03d}.ids.json").read_text())["ids"]
+        scores.append(mean_nll(model, ids, tokenizer, start=1 + (row["category"] is not None)))
+    return scores
+
+
+def picks(rows, scores, pool: Path, n_per: int, k: int, spreads) -> dict[str, list[int]]:
+    """picker name -> pool sample numbers kept, per category in draw order."""
+    by_category: dict = {}
+    for row in rows:
+        by_category.setdefault(row["category"], []).append(row["sample"])
+    out = {"group": [], **{f"spread-{q:g}": [] for q in spreads}}
+    for members in by_category.values():
+        if len(members) != n_per * k:
+            raise SystemExit(f"{pool}: {len(members)} draws of a category, expected {n_per * k}")
+        s = np.array([scores[i] for i in members])
+        out["group"] += [members[g * k + int(np.argmin(s[g * k:(g + 1) * k]))]
+                         for g in range(n_per)]
+        if spreads:
+            shapes = [PSC.load(pool / f"sample_{i:03d}.psc.jsonl").lod() for i in members]
+            distances = candidate_distances(shapes)
+            for q in spreads:
+                kept, _ = spread_pick(s, distances, n_per, q)
+                out[f"spread-{q:g}"] += [members[j] for j in sorted(kept)]
+    return out
+
+
+def write_subset(pool: Path, rows: list[dict], kept: list[int], out: Path) -> None:
+    """The kept pool samples as a samples folder of their own, renumbered."""
+    out.mkdir(parents=True, exist_ok=True)
+    subset = []
+    for new, old in enumerate(kept):
+        for suffix in SUFFIXES:
+            source = pool / f"sample_{old:03d}{suffix}"
+            if source.exists():
+                shutil.copyfile(source, out / f"sample_{new:03d}{suffix}")
+        subset.append({**rows[old], "sample": new, "pool_sample": old})
+    (out / "samples.json").write_text(json.dumps(subset, indent=1))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--cache", type=Path, required=True, help="the run's token cache")
+    parser.add_argument("--setting", default=None, help="key=value[,...] for the pool's draws")
+    parser.add_argument("-n", type=int, default=64)
+    parser.add_argument("--rerank", type=int, default=4, metavar="K")
+    parser.add_argument("--spread", type=float, action="append", default=[], metavar="Q")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--points", type=int, default=512)
+    parser.add_argument("--reference-per-category", type=int, metavar="N")
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    args = parser.parse_args()
+    armesh = [sys.executable, "-m", "armesh.cli.main"]
+    pool = args.output / "pool"
+    if not (pool / "samples.json").exists():
+        flags = [x for key, value in (parse_setting(args.setting).items() if args.setting
+                                      else []) for x in flag_args(key, value)]
+        run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n * args.rerank),
+             "--seed", str(args.seed), "--rerank", "1", "--no-render", "-q", "-o", str(pool),
+             *flags])
+    rows = json.loads((pool / "samples.json").read_text())
+    n_categories = len({row["category"] for row in rows})
+    scores = pool_scores(args.checkpoint, pool, rows)
+    (args.output / "pool_scores.json").write_text(json.dumps(scores))
+    chosen = picks(rows, scores, pool, args.n // n_categories, args.rerank, args.spread)
+    results = {}
+    for name, kept in chosen.items():
+        out = args.output / name
+        write_subset(pool, rows, kept, out / "samples")
+        if not (out / "evaluation.json").exists():
+            run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
+                 "--train", str(args.cache), "--no-fid", "--points", str(args.points),
+                 "--novelty-cache", str(args.output / "novelty_cache"), "-o", str(out),
+                 *subset_args(args.reference_per_category)])
+        result = json.loads((out / "evaluation.json").read_text())
+        result["budget_pct"] = 100 * sum(rows[i]["stop"] == "budget" for i in kept) / len(kept)
+        results[name] = result
+    report = (f"# Pickers on one pool of {args.checkpoint}\n\n{args.n} of {len(rows)} draws "
+              f"(seed {args.seed}, {args.rerank} per shape) against the val split of "
+              f"{args.cache}; 100% of the splits.\n\n{table(results)}\n")
+    (args.output / "pool_picks.md").write_text(report)
+    print(report)
+
+
+if __name__ == "__main__":
+    main()
