@@ -30,7 +30,7 @@ Stops: EOS (not before `min_vertices`), a vertex count, a token budget;
 draws K candidates per shape this way (whole draws, or continuations of one draw up to
 `settings.rerank_branch` vertices) and keeps the one the model rates likeliest
 (`armesh.generate.rank`), or, with `settings.rerank_spread`, picks the n from the whole
-pool so that no two kept shapes lie too close. Models of the
+pool, likeliest first, refusing a candidate too close to one already kept. Models of the
 face-order tokenizers are sampled by `armesh.generate.face_sampler`.
 """
 
