@@ -137,6 +137,19 @@ def test_label_temperature_warms_only_the_labels(tokenizer, untrained):
         SampleSettings(label_temperature=0)
 
 
+def plain_scores(model, samples) -> list[float]:
+    """Each sample's mean NLL of the ids after BOS and its category, from one plain
+    forward pass (no grammar state), computed apart from armesh.generate.rank."""
+    scores = []
+    with torch.no_grad():
+        for s in samples:
+            logits = model(torch.tensor([s.ids[:-1]]))[0]
+            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
+                                                    reduction="none")
+            scores.append(float(nll[1:].mean()))
+    return scores
+
+
 def test_rerank_keeps_the_likeliest_candidate_of_each_group(tokenizer, untrained):
     """rerank=k draws the n * k samples plain sampling draws with the same seed and keeps,
     of each k consecutive ones, the one with the lowest mean NLL per drawn id under the
@@ -147,13 +160,7 @@ def test_rerank_keeps_the_likeliest_candidate_of_each_group(tokenizer, untrained
     ranked = sample(untrained, tokenizer, n, replace(plain_settings, rerank=k), category=1,
                     n_categories=4)
     check(ranked, tokenizer)
-    scores = []
-    with torch.no_grad():
-        for s in plain:
-            logits = untrained(torch.tensor([s.ids[:-1]]))[0]
-            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
-                                                    reduction="none")
-            scores.append(float(nll[1:].mean()))  # the ids after BOS and the category
+    scores = plain_scores(untrained, plain)  # the ids after BOS and the category
     picks = [int(np.argmin(scores[g * k:(g + 1) * k])) for g in range(n)]
     assert [s.ids for s in ranked] == [plain[g * k + i].ids for g, i in enumerate(picks)]
     assert any(picks)  # not always the first candidate
@@ -225,13 +232,7 @@ def test_rerank_spread_picks_the_pool_apart(tokenizer, untrained, tmp_path, monk
     spread = sample(untrained, tokenizer, n, replace(base, rerank=k, rerank_spread=q),
                     category=1, n_categories=4)
     check(spread, tokenizer)
-    scores = []
-    with torch.no_grad():
-        for s in plain:
-            logits = untrained(torch.tensor([s.ids[:-1]]))[0]
-            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
-                                                    reduction="none")
-            scores.append(float(nll[1:].mean()))
+    scores = plain_scores(untrained, plain)
     distances = candidate_distances([s.lod() for s in plain])
     kept, tau = spread_pick(scores, distances, n, q)
     assert [s.ids for s in spread] == [plain[i].ids for i in sorted(kept)]

@@ -52,7 +52,6 @@ def mean_nll(model, ids, tokenizer, start: int) -> float:
     return float(token_nll(model, ids, tokenizer)[start - 1:].mean())
 
 
-
 def candidate_distances(complexes, points: int = 2048) -> np.ndarray:
     """(m, m) Chamfer distances between the complexes, sampled as `armesh evaluate`'s
     novelty samples them (normalized, seeds by content: equal shapes lie at 0)."""

@@ -207,9 +207,6 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
     k, plain = settings.rerank, replace(settings, rerank=1, rerank_branch=0, rerank_spread=0.0)
     header = 1 + (category is not None)  # BOS [category]
     start = header + (0 if prompt is None else len(prompt))
-    if settings.rerank_spread and settings.rerank_branch:
-        raise ValueError("rerank_spread picks among whole draws; it does not combine with "
-                         "rerank_branch")
     if settings.rerank_branch:
         if prompt is not None:
             raise ValueError("rerank_branch continues a shared draw as a prompt; it does "

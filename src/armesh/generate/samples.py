@@ -89,6 +89,9 @@ class SampleSettings:
             raise ValueError("rerank_branch must be >= 0 (vertices)")
         if not 0 <= self.rerank_spread < 1:
             raise ValueError("rerank_spread must lie in [0, 1) (a quantile)")
+        if self.rerank_spread and self.rerank_branch:
+            raise ValueError("rerank_spread picks among whole draws; it does not combine "
+                             "with rerank_branch")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
         if self.stop_ratio is not None:
