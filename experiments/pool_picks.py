@@ -1,15 +1,19 @@
 """Sample-and-rank pickers compared on ONE pool of candidates, on the VALIDATION split.
 
     python experiments/pool_picks.py CKPT --cache CACHE -o DIR [-n 64 --rerank 4 \
-        --spread 0.1 --spread 0.25 --reference-per-category 16] [--setting top_p=0.9]
+        --spread 0.1 --trade 1 --reference-per-category 16] [--setting top_p=0.9]
 
 `armesh generate -n n*K` draws the pool once (DIR/pool: per category the n/4 * K draws
 that `--rerank K` draws with the same seed); then each picker keeps n of it and is
 evaluated like `experiments/sampling_settings.py` does (against the cache's val split,
 novelty against its train split): `group` keeps each K consecutive draws' likeliest
 (what `--rerank K` keeps), `spread-Q` what `--rerank K --rerank-spread Q` keeps
-(`armesh.generate.rank.spread_pick`). Drawing the pool once instead of once per picker
-saves K-1 of every K sampling minutes. A rerun keeps what is already written.
+(`armesh.generate.rank.spread_pick`), `trade-W` the soft trade-off between likelihood
+and distance to the kept ones (`armesh.generate.rank.trade_pick`, weight W), `local`
+(with --local) the likeliest of each neighbourhood of K look-alikes
+(`armesh.generate.rank.local_pick`). Drawing
+the pool once instead of once per picker saves K-1 of every K sampling minutes. A rerun
+keeps what is already written.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from pathlib import Path
 import numpy as np
 from sampling_settings import flag_args, parse_setting, run, subset_args, table
 
-from armesh.generate.rank import candidate_distances, mean_nll, spread_pick
+from armesh.generate.rank import (candidate_distances, local_pick, mean_nll, spread_pick,
+                                  trade_pick)
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import load_checkpoint
 
@@ -42,24 +47,31 @@ def pool_scores(checkpoint: Path, pool: Path, rows: list[dict]) -> list[float]:
     return scores
 
 
-def picks(rows, scores, pool: Path, n_per: int, k: int, spreads) -> dict[str, list[int]]:
+def picks(rows, scores, pool: Path, n_per: int, k: int, spreads,
+          trades=(), local: bool = False) -> dict[str, list[int]]:
     """picker name -> pool sample numbers kept, per category in draw order."""
     by_category: dict = {}
     for row in rows:
         by_category.setdefault(row["category"], []).append(row["sample"])
-    out = {"group": [], **{f"spread-{q:g}": [] for q in spreads}}
+    out = {"group": [], **{f"spread-{q:g}": [] for q in spreads},
+           **{f"trade-{w:g}": [] for w in trades}, **({"local": []} if local else {})}
     for members in by_category.values():
         if len(members) != n_per * k:
             raise SystemExit(f"{pool}: {len(members)} draws of a category, expected {n_per * k}")
         s = np.array([scores[i] for i in members])
         out["group"] += [members[g * k + int(np.argmin(s[g * k:(g + 1) * k]))]
                          for g in range(n_per)]
-        if spreads:
+        if spreads or trades or local:
             shapes = [PSC.load(pool / f"sample_{i:03d}.psc.jsonl").lod() for i in members]
             distances = candidate_distances(shapes)
             for q in spreads:
                 kept, _ = spread_pick(s, distances, n_per, q)
                 out[f"spread-{q:g}"] += [members[j] for j in sorted(kept)]
+            for w in trades:
+                kept, _ = trade_pick(s, distances, n_per, w)
+                out[f"trade-{w:g}"] += [members[j] for j in sorted(kept)]
+            if local:
+                out["local"] += [members[j] for j in sorted(local_pick(s, distances, k))]
     return out
 
 
@@ -84,6 +96,8 @@ def main() -> None:
     parser.add_argument("-n", type=int, default=64)
     parser.add_argument("--rerank", type=int, default=4, metavar="K")
     parser.add_argument("--spread", type=float, action="append", default=[], metavar="Q")
+    parser.add_argument("--trade", type=float, action="append", default=[], metavar="W")
+    parser.add_argument("--local", action="store_true", help="add the local-K picker")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--points", type=int, default=512)
     parser.add_argument("--reference-per-category", type=int, metavar="N")
@@ -101,7 +115,8 @@ def main() -> None:
     n_categories = len({row["category"] for row in rows})
     scores = pool_scores(args.checkpoint, pool, rows)
     (args.output / "pool_scores.json").write_text(json.dumps(scores))
-    chosen = picks(rows, scores, pool, args.n // n_categories, args.rerank, args.spread)
+    chosen = picks(rows, scores, pool, args.n // n_categories, args.rerank, args.spread,
+                   args.trade, args.local)
     results = {}
     for name, kept in chosen.items():
         out = args.output / name

@@ -220,12 +220,46 @@ def test_spread_pick_refuses_candidates_near_a_kept_one():
             spread_pick(scores, distances, **bad)
 
 
+def test_trade_pick_gives_up_likelihood_only_for_distance_up_to_tau():
+    """Weight 0 keeps the likeliest; a weight keeps a farther candidate over a likelier
+    repeat; the bonus stops at tau, so a far outlier does not beat a shape tau away;
+    infinite scores come last."""
+    from armesh.generate.rank import trade_pick
+    at = np.array([0.0, 0.1, 5.0, 5.1, 9.0])
+    distances = np.abs(at[:, None] - at[None, :])
+    scores = [0.15, 0.1, 0.3, 0.5, np.inf]
+    kept, tau = trade_pick(scores, distances, 5, 0.0)
+    assert kept == [1, 0, 2, 3, 4] and tau == pytest.approx(4.95)
+    assert trade_pick(scores, distances, 3, 2.0)[0] == [1, 2, 0]  # 0 repeats 1
+    assert trade_pick(scores, distances, 5, 2.0)[0] == [1, 2, 0, 3, 4]
+    at = np.array([0.0, 0.1, 10.0, 11.0, 100.0])
+    distances = np.abs(at[:, None] - at[None, :])
+    assert trade_pick([0.1, 0.2, 0.3, 0.4, 0.5], distances, 2, 5.0)[0] == [0, 2]
+    for bad in ({"n": 6, "weight": 1.0}, {"n": 3, "weight": -1.0}):
+        with pytest.raises(ValueError, match="trade_pick"):
+            trade_pick(scores, np.zeros((5, 5)), **bad)
+
+
+def test_local_pick_ranks_only_among_look_alikes():
+    """Two shapes drawn four times each, interleaved: groups of consecutive draws keep two
+    of the likelier shape; neighbourhoods keep the likeliest of each shape."""
+    from armesh.generate.rank import local_pick
+    at = np.array([0.0, 10.0, 0.1, 10.1, 0.2, 10.2, 0.3, 50.0])
+    distances = np.abs(at[:, None] - at[None, :])
+    scores = [0.1, 0.5, 0.6, 0.7, 0.2, 0.9, 0.8, 0.4]
+    assert [int(np.argmin(scores[g:g + 4])) + g for g in (0, 4)] == [0, 4]  # both near 0
+    assert local_pick(scores, distances, 4) == [0, 7]
+    assert local_pick(scores, distances, 1) == list(range(8))
+    with pytest.raises(ValueError, match="local_pick"):
+        local_pick(scores, distances, 3)
+
+
 def test_rerank_spread_picks_the_pool_apart(tokenizer, untrained, tmp_path, monkeypatch):
     """rerank_spread q keeps, of the n * k draws plain sampling makes with the same seed,
     the n that spread_pick keeps under scores recomputed here from one plain forward pass
     each, in draw order; each records its rank, the pool's size and the threshold. The
     study script that compares pickers on one written pool keeps the same ones."""
-    from armesh.generate.rank import candidate_distances, spread_pick
+    from armesh.generate.rank import candidate_distances, local_pick, spread_pick, trade_pick
     k, n, q = 3, 4, 0.5
     base = SampleSettings(max_tokens=120, min_vertices=2, batch_size=8, seed=3)
     plain = sample(untrained, tokenizer, n * k, base, category=1, n_categories=4)
@@ -247,8 +281,10 @@ def test_rerank_spread_picks_the_pool_apart(tokenizer, untrained, tmp_path, monk
                          pictures=False)
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments"))
     study = importlib.import_module("pool_picks")
-    chosen = study.picks(rows, scores, tmp_path, n, k, [q])
+    chosen = study.picks(rows, scores, tmp_path, n, k, [q], [1.0], local=True)
     assert chosen[f"spread-{q:g}"] == sorted(kept)
+    assert chosen["trade-1"] == sorted(trade_pick(scores, distances, n, 1.0)[0])
+    assert chosen["local"] == sorted(local_pick(scores, distances, k))
     grouped = sample(untrained, tokenizer, n, replace(base, rerank=k), category=1,
                      n_categories=4)
     assert [plain[i].ids for i in chosen["group"]] == [s.ids for s in grouped]

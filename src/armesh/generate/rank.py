@@ -21,7 +21,7 @@ from armesh.eval.metrics import chamfer_matrix, sample_point_clouds
 from armesh.tokens.state import id_states
 
 __all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "candidate_distances",
-           "spread_pick"]
+           "spread_pick", "trade_pick", "local_pick"]
 
 
 @torch.no_grad()
@@ -79,3 +79,61 @@ def spread_pick(scores, distances, n: int, quantile: float) -> tuple[list[int], 
             break
         (refused if kept and distances[i, kept].min() < tau else kept).append(int(i))
     return kept + refused[:n - len(kept)], tau
+
+
+def trade_pick(scores, distances, n: int, weight: float) -> tuple[list[int], float]:
+    """(indices of `n` candidates in the order kept, tau): greedily the candidate of
+    highest gain = -z + weight * min(1, d / tau), z its score standardized over the
+    finite scores, d its distance to the nearest kept one (0 before the first), tau the
+    median pairwise distance. Why the cap: a far outlier (a tangle) earns no more than a
+    typical shape, so distance only buys "not a repeat". Infinite scores come last."""
+    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
+    m = len(scores)
+    if not 0 < n <= m or distances.shape != (m, m):
+        raise ValueError(f"trade_pick: {n} of {m} candidates with a {distances.shape} "
+                         "distance matrix")
+    if not weight >= 0:
+        raise ValueError(f"trade_pick: weight {weight} is not >= 0")
+    finite = np.isfinite(scores)
+    z = np.full(m, np.inf)
+    if finite.any():
+        spread = scores[finite].std()
+        z[finite] = (scores[finite] - scores[finite].mean()) / (spread if spread > 0 else 1.0)
+    pairs = distances[np.triu_indices(m, 1)]
+    tau = float(np.median(pairs)) if len(pairs) else 0.0
+    bonus = np.zeros(m)  # weight * min(1, distance to the nearest kept / tau)
+    open_ = np.ones(m, dtype=bool)
+    kept = []
+    for _ in range(n):
+        gain = np.where(open_ & np.isfinite(z), bonus - z, -np.inf)
+        best = int(np.argmax(gain)) if np.isfinite(gain.max()) else int(np.flatnonzero(open_)[0])
+        kept.append(best)
+        open_[best] = False
+        apart = weight * np.minimum(1.0, distances[best] / tau if tau > 0 else 1.0)
+        bonus = apart if len(kept) == 1 else np.minimum(bonus, apart)
+    return kept, tau
+
+
+def local_pick(scores, distances, k: int) -> list[int]:
+    """The lowest-score candidate of each of len(scores) / k neighbourhoods, in the order
+    formed: repeatedly, the unassigned candidate whose k - 1 nearest unassigned ones lie
+    nearest (least summed distance) takes them as its neighbourhood. Why equal sizes:
+    each pick then stands for a k-th of the pool, so the picks keep the pool's variety
+    and ranking only chooses among look-alikes (random groups move picks to the commonest
+    shapes). A tie in forming goes to the lower index."""
+    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
+    m = len(scores)
+    if k < 1 or m == 0 or m % k or distances.shape != (m, m):
+        raise ValueError(f"local_pick: {m} candidates in neighbourhoods of {k} with a "
+                         f"{distances.shape} distance matrix")
+    open_ = np.ones(m, dtype=bool)
+    kept = []
+    while open_.any():
+        members = np.flatnonzero(open_)
+        inner = distances[np.ix_(members, members)] + np.diag(np.full(len(members), np.inf))
+        nearest = np.argsort(inner, axis=1, kind="stable")[:, :k - 1]
+        seed = int(np.argmin(np.take_along_axis(inner, nearest, axis=1).sum(axis=1)))
+        group = members[np.r_[seed, nearest[seed]].astype(int)]
+        kept.append(int(group[np.argmin(scores[group])]))
+        open_[group] = False
+    return kept
