@@ -11,9 +11,8 @@ novelty against its train split): `group` keeps each K consecutive draws' likeli
 (`armesh.generate.rank.spread_pick`), `trade-W` the soft trade-off between likelihood
 and distance to the kept ones (`armesh.generate.rank.trade_pick`, weight W), `local`
 (with --local) the likeliest of each neighbourhood of K look-alikes
-(`armesh.generate.rank.local_pick`). Drawing
-the pool once instead of once per picker saves K-1 of every K sampling minutes. A rerun
-keeps what is already written.
+(`armesh.generate.rank.local_pick`). Drawing the pool once instead of once per picker
+saves K-1 of every K sampling minutes. A rerun keeps what is already written.
 """
 
 from __future__ import annotations

@@ -8,7 +8,9 @@ to the training shapes (Spearman 0.45 within a category, 384 val samples; report
 18 of experiments/results/procedural_generalize.md). The score is the model's raw
 distribution (temperature 1, no filter, no grammar mask), teacher-forced over the ids a
 sampler drew; it uses no reference shape. Measured there: 4 candidates bring samples
-nearer the data and cleaner, but favour the model's commonest shapes (less variety).
+nearer the data and cleaner, but favour the model's commonest shapes (less variety). `spread_pick`,
+`trade_pick` and `local_pick` choose n of a whole pool of candidates instead (sections 19
+and 20: each trades variety for nearness; only `spread_pick` is a sampler option).
 """
 
 from __future__ import annotations
