@@ -1,10 +1,12 @@
-"""Two ranks (DDP's process group, gloo on the CPU) read disjoint parts of the shards."""
+"""Two ranks on the CPU (DDP's process group, gloo): they read disjoint parts of the shards,
+and a two-rank training run keeps SampleMetrics' schedule across a resume."""
 
 import os
 
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
+from test_train import compose_tiny, real_steps
 
 from armesh.data.datamodule import TokenShards
 from armesh.data.preprocess import PreprocessSettings, preprocess
@@ -35,3 +37,32 @@ def test_two_ranks_see_disjoint_data(tmp_path):
     first, second = torch.load(out)
     assert first and second and not set(first) & set(second)
     assert sorted(first + second) == sorted(everything)
+
+
+def test_sample_metrics_schedule_survives_a_two_rank_resume(tmp_path):
+    """Two CPU ranks (Lightning's ddp_spawn, gloo), SampleMetrics every 3rd validation:
+    a run cut off after 2 steps and resumed to 4 samples at step 3 only, because rank
+    zero's count travels in the checkpoint (a count restarted at 0 would not sample)."""
+    from omegaconf import open_dict
+
+    from armesh.train import train
+
+    cfg = real_steps(compose_tiny("demo", tmp_path, data_paths=None), 2)  # procedural
+    with open_dict(cfg):
+        cfg.trainer.update(accelerator="cpu", devices=2, strategy="ddp_spawn")
+        cfg.callbacks.sample_metrics = {
+            "_target_": "armesh.callbacks.SampleMetrics", "every_n_validations": 3,
+            "n_samples": 2, "n_reference": 4, "max_vertices": 6, "max_tokens": 400,
+            "points": 256, "output_dir": str(tmp_path / "out")}
+    train(cfg)
+    last = tmp_path / "out" / "checkpoints" / "last.ckpt"
+    passes = tmp_path / "out" / "samples"
+    assert not list(passes.glob("step*.png"))
+    with open_dict(cfg):
+        cfg.trainer.max_steps = 4
+        cfg.ckpt_path = str(last)
+    train(cfg)
+    checkpoint = torch.load(last, map_location="cpu", weights_only=False)
+    assert checkpoint["global_step"] == 4
+    assert checkpoint["callbacks"]["SampleMetrics"] == {"validations": 4}
+    assert sorted(p.name for p in passes.glob("step*.png")) == ["step000003.png"]
