@@ -101,6 +101,8 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=512)
     parser.add_argument("--reference-per-category", type=int, metavar="N")
     parser.add_argument("-o", "--output", type=Path, required=True)
+    parser.add_argument("--novelty-cache", type=Path, metavar="DIR",
+                        help="default OUTPUT/novelty_cache; studies of one cache can share it")
     args = parser.parse_args()
     armesh = [sys.executable, "-m", "armesh.cli.main"]
     pool = args.output / "pool"
@@ -123,8 +125,8 @@ def main() -> None:
         if not (out / "evaluation.json").exists():
             run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
                  "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-                 "--novelty-cache", str(args.output / "novelty_cache"), "-o", str(out),
-                 *subset_args(args.reference_per_category)])
+                 "--novelty-cache", str(args.novelty_cache or args.output / "novelty_cache"),
+                 "-o", str(out), *subset_args(args.reference_per_category)])
         result = json.loads((out / "evaluation.json").read_text())
         result["budget_pct"] = 100 * sum(rows[i]["stop"] == "budget" for i in kept) / len(kept)
         results[name] = result

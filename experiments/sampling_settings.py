@@ -8,10 +8,10 @@ against the cache's val split with novelty against its train split.
 
 Writes DIR/<setting>/ (samples and evaluation) and DIR/sampling_settings.md (one row
 per setting at 100% of the splits). The val shapes' distances to the training shapes
-are the same for every setting: they are computed once, into DIR/novelty_cache. A
-rerun keeps the samples and evaluations already written (a cut-off run goes on where
-it stopped). An analysis: the run's reported figures keep the setting its config fixed
-before training.
+are the same for every setting: they are computed once, into DIR/novelty_cache (or
+--novelty-cache, which studies against one cache can share). A rerun keeps the samples
+and evaluations already written (a cut-off run goes on where it stopped). An analysis:
+the run's reported figures keep the setting its config fixed before training.
 """
 
 from __future__ import annotations
@@ -73,8 +73,8 @@ def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
         run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
              "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-             "--novelty-cache", str(args.output / "novelty_cache"), "-o", str(out),
-             *subset_args(args.reference_per_category)])
+             "--novelty-cache", str(args.novelty_cache or args.output / "novelty_cache"),
+             "-o", str(out), *subset_args(args.reference_per_category)])
     result = json.loads(evaluation.read_text())
     rows = json.loads(samples.read_text())
     result["budget_pct"] = 100 * sum(r["stop"] == "budget" for r in rows) / len(rows)
@@ -111,6 +111,8 @@ def main() -> None:
                         "see a loss of variety (all 214 val sequences against 32 samples "
                         "could not: report section 13)")
     parser.add_argument("-o", "--output", type=Path, required=True)
+    parser.add_argument("--novelty-cache", type=Path, metavar="DIR",
+                        help="default OUTPUT/novelty_cache; studies of one cache can share it")
     args = parser.parse_args()
     settings = {text.replace(",", "_").replace("=", "-"): parse_setting(text)
                 for text in args.setting}
