@@ -20,11 +20,11 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
-from sampling_settings import flag_args, parse_setting, run, subset_args, table
+from sampling_settings import (ARMESH, evaluate_on_val, flag_args, parse_setting,
+                               read_result, run, table)
 
 from armesh.generate.rank import (candidate_distances, local_pick, mean_nll, spread_pick,
                                   trade_pick)
@@ -104,12 +104,11 @@ def main() -> None:
     parser.add_argument("--novelty-cache", type=Path, metavar="DIR",
                         help="default OUTPUT/novelty_cache; studies of one cache can share it")
     args = parser.parse_args()
-    armesh = [sys.executable, "-m", "armesh.cli.main"]
     pool = args.output / "pool"
     if not (pool / "samples.json").exists():
         flags = [x for key, value in (parse_setting(args.setting).items() if args.setting
                                       else []) for x in flag_args(key, value)]
-        run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n * args.rerank),
+        run([*ARMESH, "generate", str(args.checkpoint), "-n", str(args.n * args.rerank),
              "--seed", str(args.seed), "--rerank", "1", "--no-render", "-q", "-o", str(pool),
              *flags])
     rows = json.loads((pool / "samples.json").read_text())
@@ -123,13 +122,8 @@ def main() -> None:
         out = args.output / name
         write_subset(pool, rows, kept, out / "samples")
         if not (out / "evaluation.json").exists():
-            run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
-                 "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-                 "--novelty-cache", str(args.novelty_cache or args.output / "novelty_cache"),
-                 "-o", str(out), *subset_args(args.reference_per_category)])
-        result = json.loads((out / "evaluation.json").read_text())
-        result["budget_pct"] = 100 * sum(rows[i]["stop"] == "budget" for i in kept) / len(kept)
-        results[name] = result
+            evaluate_on_val(args, out)
+        results[name] = read_result(out)
     report = (f"# Pickers on one pool of {args.checkpoint}\n\n{args.n} of {len(rows)} draws "
               f"(seed {args.seed}, {args.rerank} per shape) against the val split of "
               f"{args.cache}; 100% of the splits.\n\n{table(results)}\n")

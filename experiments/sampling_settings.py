@@ -31,6 +31,7 @@ FLAGS = {key: "--" + key.replace("_", "-") for key in (*SAMPLING_DEFAULTS, "max_
 # true / false: --flag / --no-flag (the settings whose default is a bool)
 _DEFAULTS = SampleSettings()
 SWITCHES = {key for key in FLAGS if isinstance(getattr(_DEFAULTS, key), bool)}
+ARMESH = [sys.executable, "-m", "armesh.cli.main"]
 
 
 def parse_setting(text: str) -> dict[str, str]:
@@ -62,23 +63,33 @@ def subset_args(per_category: int | None) -> list[str]:
     return [] if per_category is None else ["--reference-per-category", str(per_category)]
 
 
+def evaluate_on_val(args, out: Path) -> None:
+    """`armesh evaluate` of out/samples against the cache's val split, novelty against its
+    train split, into out (the study's shared novelty cache)."""
+    run([*ARMESH, "evaluate", str(out / "samples"), "--reference", str(args.cache),
+         "--train", str(args.cache), "--no-fid", "--points", str(args.points),
+         "--novelty-cache", str(args.novelty_cache or args.output / "novelty_cache"),
+         "-o", str(out), *subset_args(args.reference_per_category)])
+
+
+def read_result(out: Path) -> dict:
+    """out's evaluation, with the share of its samples stopped by the token budget."""
+    result = json.loads((out / "evaluation.json").read_text())
+    rows = json.loads((out / "samples" / "samples.json").read_text())
+    result["budget_pct"] = 100 * sum(r["stop"] == "budget" for r in rows) / len(rows)
+    return result
+
+
 def evaluate_setting(args, name: str, setting: dict[str, str]) -> dict:
     out = args.output / name
     samples, evaluation = out / "samples" / "samples.json", out / "evaluation.json"
-    armesh = [sys.executable, "-m", "armesh.cli.main"]
     if not samples.exists():
         flags = [x for key, value in setting.items() for x in flag_args(key, value)]
-        run([*armesh, "generate", str(args.checkpoint), "-n", str(args.n), "--seed",
+        run([*ARMESH, "generate", str(args.checkpoint), "-n", str(args.n), "--seed",
              str(args.seed), "--no-render", "-q", "-o", str(out / "samples"), *flags])
     if not evaluation.exists() or evaluation.stat().st_mtime < samples.stat().st_mtime:
-        run([*armesh, "evaluate", str(out / "samples"), "--reference", str(args.cache),
-             "--train", str(args.cache), "--no-fid", "--points", str(args.points),
-             "--novelty-cache", str(args.novelty_cache or args.output / "novelty_cache"),
-             "-o", str(out), *subset_args(args.reference_per_category)])
-    result = json.loads(evaluation.read_text())
-    rows = json.loads(samples.read_text())
-    result["budget_pct"] = 100 * sum(r["stop"] == "budget" for r in rows) / len(rows)
-    return result
+        evaluate_on_val(args, out)
+    return read_result(out)
 
 
 def table(results: dict[str, dict]) -> str:

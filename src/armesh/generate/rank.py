@@ -61,20 +61,31 @@ def candidate_distances(complexes, points: int = 2048) -> np.ndarray:
     return chamfer_matrix(clouds).numpy()
 
 
+def _pool(name: str, scores, distances, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """scores and distances as float arrays, checked: n of m candidates, an (m, m) matrix."""
+    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
+    m = len(scores)
+    if not 0 < n <= m or distances.shape != (m, m):
+        raise ValueError(f"{name}: {n} of {m} candidates with a {distances.shape} "
+                         "distance matrix")
+    return scores, distances
+
+
+def _pair_quantile(distances: np.ndarray, quantile: float) -> float:
+    """The quantile of the pairwise distances (each pair once); 0 for a single candidate."""
+    pairs = distances[np.triu_indices(len(distances), 1)]
+    return float(np.quantile(pairs, quantile)) if len(pairs) else 0.0
+
+
 def spread_pick(scores, distances, n: int, quantile: float) -> tuple[list[int], float]:
     """(indices of `n` candidates, tau): the candidates in order of `scores` (lowest
     first, ties in index order), each kept unless its distance to one already kept is
     below tau, the `quantile` of the pool's pairwise distances; a pass that ends with
     fewer than `n` fills up with the refused ones, again lowest score first."""
-    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
-    m = len(scores)
-    if not 0 < n <= m or distances.shape != (m, m):
-        raise ValueError(f"spread_pick: {n} of {m} candidates with a {distances.shape} "
-                         "distance matrix")
+    scores, distances = _pool("spread_pick", scores, distances, n)
     if not 0 <= quantile < 1:
         raise ValueError(f"spread_pick: quantile {quantile} outside [0, 1)")
-    pairs = distances[np.triu_indices(m, 1)]
-    tau = float(np.quantile(pairs, quantile)) if len(pairs) else 0.0
+    tau = _pair_quantile(distances, quantile)
     kept, refused = [], []
     for i in np.argsort(scores, kind="stable"):
         if len(kept) == n:
@@ -86,14 +97,12 @@ def spread_pick(scores, distances, n: int, quantile: float) -> tuple[list[int], 
 def trade_pick(scores, distances, n: int, weight: float) -> tuple[list[int], float]:
     """(indices of `n` candidates in the order kept, tau): greedily the candidate of
     highest gain = -z + weight * min(1, d / tau), z its score standardized over the
-    finite scores, d its distance to the nearest kept one (0 before the first), tau the
-    median pairwise distance. Why the cap: a far outlier (a tangle) earns no more than a
-    typical shape, so distance only buys "not a repeat". Infinite scores come last."""
-    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
+    finite scores, d its distance to the nearest kept one (infinite before the first),
+    tau the median pairwise distance. Why the cap: a far outlier (a tangle) earns no more
+    than a typical shape, so distance only buys "not a repeat". Infinite scores come
+    last."""
+    scores, distances = _pool("trade_pick", scores, distances, n)
     m = len(scores)
-    if not 0 < n <= m or distances.shape != (m, m):
-        raise ValueError(f"trade_pick: {n} of {m} candidates with a {distances.shape} "
-                         "distance matrix")
     if not weight >= 0:
         raise ValueError(f"trade_pick: weight {weight} is not >= 0")
     finite = np.isfinite(scores)
@@ -101,9 +110,9 @@ def trade_pick(scores, distances, n: int, weight: float) -> tuple[list[int], flo
     if finite.any():
         spread = scores[finite].std()
         z[finite] = (scores[finite] - scores[finite].mean()) / (spread if spread > 0 else 1.0)
-    pairs = distances[np.triu_indices(m, 1)]
-    tau = float(np.median(pairs)) if len(pairs) else 0.0
-    bonus = np.zeros(m)  # weight * min(1, distance to the nearest kept / tau)
+    tau = _pair_quantile(distances, 0.5)
+    # weight * min(1, distance to the nearest kept / tau): nothing kept is infinitely far
+    bonus = np.full(m, float(weight))
     open_ = np.ones(m, dtype=bool)
     kept = []
     for _ in range(n):
@@ -111,8 +120,8 @@ def trade_pick(scores, distances, n: int, weight: float) -> tuple[list[int], flo
         best = int(np.argmax(gain)) if np.isfinite(gain.max()) else int(np.flatnonzero(open_)[0])
         kept.append(best)
         open_[best] = False
-        apart = weight * np.minimum(1.0, distances[best] / tau if tau > 0 else 1.0)
-        bonus = apart if len(kept) == 1 else np.minimum(bonus, apart)
+        apart = distances[best] / tau if tau > 0 else np.ones(m)
+        bonus = np.minimum(bonus, weight * np.minimum(1.0, apart))
     return kept, tau
 
 
@@ -123,12 +132,11 @@ def local_pick(scores, distances, k: int) -> list[int]:
     each pick then stands for a k-th of the pool, so the picks keep the pool's variety
     and ranking only chooses among look-alikes (random groups move picks to the commonest
     shapes). A tie in forming goes to the lower index."""
-    scores, distances = np.asarray(scores, dtype=float), np.asarray(distances, dtype=float)
-    m = len(scores)
-    if k < 1 or m == 0 or m % k or distances.shape != (m, m):
-        raise ValueError(f"local_pick: {m} candidates in neighbourhoods of {k} with a "
-                         f"{distances.shape} distance matrix")
-    open_ = np.ones(m, dtype=bool)
+    if k < 1 or len(scores) % k:
+        raise ValueError(f"local_pick: {len(scores)} candidates do not split into "
+                         f"neighbourhoods of {k}")
+    scores, distances = _pool("local_pick", scores, distances, len(scores) // k)
+    open_ = np.ones(len(scores), dtype=bool)
     kept = []
     while open_.any():
         members = np.flatnonzero(open_)
