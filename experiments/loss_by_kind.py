@@ -76,7 +76,7 @@ def wrong_category(ids, tokenizer, n_categories):
 
 def summarize(model, tokenizer, sequences) -> dict:
     totals = {k: [0.0, 0] for k in KINDS}
-    per_token, per_vertex = [], []
+    per_token, per_vertex, ids_per_vertex = [], [], []
     for ids in sequences:
         ids = [int(t) for t in ids]
         nll = token_nll(model, ids, tokenizer)
@@ -88,8 +88,10 @@ def summarize(model, tokenizer, sequences) -> dict:
                 totals[kind][1] += 1
         per_token.append(float(nll.mean()))
         per_vertex.append(float(nll.sum()) / max(n_vertices, 1))
+        ids_per_vertex.append(len(nll) / max(n_vertices, 1))
     return {"n": len(per_token), "nll_per_token": float(np.mean(per_token)),
             "nll_per_vertex": float(np.mean(per_vertex)),
+            "ids_per_vertex": float(np.mean(ids_per_vertex)),
             "by_kind": {k: {"nll": s / n if n else None, "share_of_loss": s, "tokens": n}
                         for k, (s, n) in totals.items()}}
 
@@ -117,8 +119,8 @@ def main(argv=None):
         seqs = [json.loads(p.read_text())["ids"]
                 for p in sorted(args.samples.glob("sample_*.ids.json"))[:args.n]]
         result["own samples"] = summarize(model, tokenizer, seqs)
-    lines = ["| sequences | n | NLL/token | NLL/vertex | " + " | ".join(KINDS) + " |",
-             "|" + "---|" * (4 + len(KINDS))]
+    lines = ["| sequences | n | NLL/token | NLL/vertex | ids/vertex | " + " | ".join(KINDS) + " |",
+             "|" + "---|" * (5 + len(KINDS))]
     for name, r in result.items():
         cells = []
         for k in KINDS:
@@ -127,7 +129,8 @@ def main(argv=None):
             cells.append("-" if entry["nll"] is None else
                          f"{entry['nll']:.2f} ({100 * entry['share_of_loss'] / total:.0f}%)")
         lines.append(f"| {name} | {r['n']} | {r['nll_per_token']:.3f} | "
-                     f"{r['nll_per_vertex']:.1f} | " + " | ".join(cells) + " |")
+                     f"{r['nll_per_vertex']:.1f} | {r['ids_per_vertex']:.2f} | "
+                     + " | ".join(cells) + " |")
     text = "\n".join(lines)
     print(text)
     if args.output:

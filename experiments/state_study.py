@@ -31,15 +31,19 @@ def run(cmd: list[str]) -> None:
     subprocess.run(cmd, check=True)
 
 
-def study(run_dir: Path, reference: str, points: int) -> dict:
-    out = run_dir / "study"
+def study(run_dir: Path, reference: str | None, points: int, per_category: int | None = None,
+          folder: str = "study") -> dict:
+    """The run's evaluation and loss by kind, kept in run_dir/folder. reference None: the
+    run's own cache (its val split), balanced to per_category shapes if given."""
+    out = run_dir / folder
     out.mkdir(exist_ok=True)
     checkpoint = run_dir / "checkpoints" / "last.ckpt"
     _, info = read_checkpoint(checkpoint)
     if not (out / "evaluation.json").exists():
+        subset = [] if per_category is None else ["--reference-per-category", str(per_category)]
         run([sys.executable, "-m", "armesh.cli.main", "evaluate", str(run_dir / "samples"),
-             "--reference", reference, "--train", info.cache_dir, "--no-fid",
-             "--points", str(points), "-o", str(out)])
+             "--reference", reference or info.cache_dir, "--train", info.cache_dir, "--no-fid",
+             "--points", str(points), "-o", str(out), *subset])
     if not (out / "loss_by_kind.json").exists():
         run([sys.executable, str(HERE / "loss_by_kind.py"), str(checkpoint), "--samples",
              str(run_dir / "samples"), "-n", "128", "-o", str(out / "loss_by_kind.md")])

@@ -581,3 +581,29 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
     off = parser.parse_args(["generate", "model.ckpt", "-o", "out",
                              *study.flag_args("keep_eos", "false")])
     assert off.keep_eos is False
+
+
+def test_loss_by_kind_counts_vertices_and_ids_of_real_sequences(tokenizer):
+    """The vocabulary study compares runs by NLL per VERTEX (a BPE id's size depends on the
+    vocabulary); its vertex count, read from the ids' vsid bytes, must be the shape's."""
+    from armesh.generate.rank import token_nll
+    torch.manual_seed(0)
+    untrained = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, n_layer=1, n_head=2, n_embd=16,
+                              max_seq_len=4096)).eval()
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location(
+        "loss_by_kind", root / "experiments" / "loss_by_kind.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    pscs = [encode(generate(c, 7)) for c in ("bench", "lamp")]
+    sequences = [tokenizer.encode(*encode_psc(psc, category=i)) for i, psc in enumerate(pscs)]
+    summary = study.summarize(untrained, tokenizer, sequences)
+    vertices = [1 + len(psc.splits) for psc in pscs]
+    assert min(vertices) > 20
+    nll = [token_nll(untrained, [int(t) for t in ids], tokenizer) for ids in sequences]
+    assert summary["nll_per_vertex"] == pytest.approx(
+        np.mean([float(x.sum()) / v for x, v in zip(nll, vertices)]), rel=1e-6)
+    assert summary["ids_per_vertex"] == pytest.approx(
+        np.mean([(len(ids) - 1) / v for ids, v in zip(sequences, vertices)]))
+    # every predicted id is charged to a kind but the category token after BOS
+    assert sum(k["tokens"] for k in summary["by_kind"].values()) == sum(map(len, nll)) - 2
