@@ -32,9 +32,9 @@ def run(cmd: list[str]) -> None:
 
 
 def study(run_dir: Path, reference: str | None, points: int, per_category: int | None = None,
-          folder: str = "study") -> dict:
-    """The run's evaluation and loss by kind, kept in run_dir/folder. reference None: the
-    run's own cache (its val split), balanced to per_category shapes if given."""
+          folder: str = "study", loss: bool = True) -> dict:
+    """The run's evaluation and (if loss) loss by kind, kept in run_dir/folder. reference
+    None: the run's own cache (its val split), balanced to per_category shapes if given."""
     out = run_dir / folder
     out.mkdir(exist_ok=True)
     checkpoint = run_dir / "checkpoints" / "last.ckpt"
@@ -44,12 +44,12 @@ def study(run_dir: Path, reference: str | None, points: int, per_category: int |
         run([sys.executable, "-m", "armesh.cli.main", "evaluate", str(run_dir / "samples"),
              "--reference", reference or info.cache_dir, "--train", info.cache_dir, "--no-fid",
              "--points", str(points), "-o", str(out), *subset])
-    if not (out / "loss_by_kind.json").exists():
+    if loss and not (out / "loss_by_kind.json").exists():
         run([sys.executable, str(HERE / "loss_by_kind.py"), str(checkpoint), "--samples",
              str(run_dir / "samples"), "-n", "128", "-o", str(out / "loss_by_kind.md")])
     rows = json.loads((run_dir / "samples" / "samples.json").read_text())
     return {"evaluation": json.loads((out / "evaluation.json").read_text()),
-            "loss": json.loads((out / "loss_by_kind.json").read_text()),
+            "loss": json.loads((out / "loss_by_kind.json").read_text()) if loss else None,
             "eos_pct": 100 * sum(r["stop"] == "eos" for r in rows) / len(rows)}
 
 

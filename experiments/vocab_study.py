@@ -6,22 +6,27 @@ shapes better for the same compute?
 
 NLL per model id cannot be compared across vocabularies (a larger one packs more base
 tokens into an id), so the table's yardstick is teacher-forced NLL per VERTEX of the
-run's val sequences (`loss_by_kind.py`), with ids per vertex and training tokens per
-second beside it. Each run's 64 end samples are evaluated against its own cache's val
-split (balanced per category), never the held-out shapes, with novelty against its train
-split. Kept in RUN_DIR/study_val/ and reused by a rerun (state_study.study).
+run's val sequences, with ids per vertex and training tokens per second beside it. A
+smaller vocabulary makes longer sequences, so its cache drops more shapes as too long:
+the NLL columns are over the val sequences (shape#copy) that every run's cache kept.
+Each run's 64 end samples are evaluated against its own cache's val split (balanced per
+category), never the held-out shapes, with novelty against its train split. Kept in
+RUN_DIR/study_val/ and reused by a rerun.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import statistics
 from pathlib import Path
 
+from loss_by_kind import summarize
 from state_study import study
 
-from armesh.model.checkpoint import read_checkpoint
+from armesh.data.datamodule import TokenShards
+from armesh.model.checkpoint import load_checkpoint, read_checkpoint
 
 
 def tokens_per_s(run_dir: Path) -> float:
@@ -32,11 +37,37 @@ def tokens_per_s(run_dir: Path) -> float:
     return statistics.median(values) if values else float("nan")
 
 
-def row(name: str, run_dir: Path, result: dict) -> str:
+def split_names(run_dir: Path, split: str) -> dict[str, object]:
+    """The run's cache's sequences of one split, by name (shape#copy)."""
+    _, info = read_checkpoint(run_dir / "checkpoints" / "last.ckpt")
+    shards = TokenShards(info.cache_dir, split, shuffle=False)
+    return {meta["name"]: ids for ids, meta in shards.samples(with_info=True)}
+
+
+def common_loss(run_dirs: list[Path], n_train: int) -> list[dict]:
+    """Per run, loss_by_kind's summary of the val sequences every run kept and of the
+    first n_train train sequences every run kept; kept in RUN_DIR/study_val/."""
+    results, by_run = [], [{s: split_names(d, s) for s in ("train", "val")} for d in run_dirs]
+    common = {s: sorted(set.intersection(*(set(r[s]) for r in by_run))) for s in by_run[0]}
+    common["train"] = common["train"][:n_train]
+    for run_dir, sequences in zip(run_dirs, by_run):
+        path = run_dir / "study_val" / "common_loss.json"
+        if path.exists() and json.loads(path.read_text())["names"] == common:
+            results.append(json.loads(path.read_text()))
+            continue
+        model, tokenizer, _ = load_checkpoint(run_dir / "checkpoints" / "last.ckpt")
+        result = {s: summarize(model, tokenizer, [sequences[s][n] for n in names])
+                  for s, names in common.items()}
+        result["names"] = common
+        path.write_text(json.dumps(result))
+        results.append(result)
+    return results
+
+
+def row(name: str, run_dir: Path, result: dict, loss: dict) -> str:
     _, info = read_checkpoint(run_dir / "checkpoints" / "last.ckpt")
     full = max(result["evaluation"]["rows"], key=lambda r: r["ratio"])
     novelty = result["evaluation"]["novelty"]["training shapes"]
-    loss = result["loss"]
     return (f"| {name} | {info.model['vocab_size']} | {loss['val']['n']} | "
             f"{loss['train']['nll_per_vertex']:.2f} | **{loss['val']['nll_per_vertex']:.2f}** | "
             f"{loss['val']['nll_per_token']:.3f} | {loss['val']['ids_per_vertex']:.2f} | "
@@ -52,17 +83,23 @@ def main(argv=None) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True)
     parser.add_argument("--reference-per-category", type=int, default=16)
     parser.add_argument("--points", type=int, default=512)
+    parser.add_argument("--train-sequences", type=int, default=256)
     args = parser.parse_args(argv)
     lines = ["| run | vocabulary | val n | train NLL/vertex | val NLL/vertex | val NLL/id | "
              "ids/vertex | tokens/s | COV % | MMD x1e3 | 1-NNA % | near % | copies % | "
              "stop at EOS % |", "|" + "---|" * 14]
+    runs = {}
     for item in args.runs:
         name, sep, folder = item.partition("=")
-        run_dir = Path(folder)
-        if not sep or not (run_dir / "checkpoints" / "last.ckpt").exists():
+        if not sep or not (Path(folder) / "checkpoints" / "last.ckpt").exists():
             raise SystemExit(f"{item!r}: expected NAME=RUN_DIR with checkpoints/last.ckpt")
-        result = study(run_dir, None, args.points, args.reference_per_category, "study_val")
-        lines.append(row(name, run_dir, result))
+        runs[name] = Path(folder)
+    results = {name: study(d, None, args.points, args.reference_per_category, "study_val",
+                           loss=False)
+               for name, d in runs.items()}
+    losses = common_loss(list(runs.values()), args.train_sequences)
+    for (name, run_dir), loss in zip(runs.items(), losses):
+        lines.append(row(name, run_dir, results[name], loss))
     text = "\n".join(lines)
     print(text)
     args.output.write_text(text + "\n")
