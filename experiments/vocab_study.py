@@ -45,11 +45,13 @@ def split_names(run_dir: Path, split: str) -> dict[str, object]:
 
 
 def common_loss(run_dirs: list[Path], n_train: int) -> list[dict]:
-    """Per run, loss_by_kind's summary of the val sequences every run kept and of the
-    first n_train train sequences every run kept; kept in RUN_DIR/study_val/."""
+    """Per run, loss_by_kind's summary of the val sequences every run kept and of n_train
+    of the train sequences every run kept, spread over the categories; kept in
+    RUN_DIR/study_val/."""
     results, by_run = [], [{s: split_names(d, s) for s in ("train", "val")} for d in run_dirs]
     common = {s: sorted(set.intersection(*(set(r[s]) for r in by_run))) for s in by_run[0]}
-    common["train"] = common["train"][:n_train]
+    # names sort by category, so a head would be benches only: take an even spread
+    common["train"] = common["train"][::max(1, len(common["train"]) // n_train)][:n_train]
     for run_dir, sequences in zip(run_dirs, by_run):
         path = run_dir / "study_val" / "common_loss.json"
         if path.exists() and json.loads(path.read_text())["names"] == common:
