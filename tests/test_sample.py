@@ -34,6 +34,15 @@ def untrained(tokenizer):
                          max_seq_len=1024)).eval()
 
 
+def experiment_script(name):
+    """experiments/NAME.py as a module (the study scripts are not a package)."""
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def check(samples, tokenizer, n_categories=4):
     for s in samples:
         base = tokenizer.decode(np.array(s.ids))
@@ -565,10 +574,7 @@ def test_sampling_keys_agree_across_config_cli_and_study_script():
     sets exactly those, and every key the sampling study varies is a generate option."""
     root = Path(__file__).resolve().parents[1]
     assert list(OmegaConf.load(root / "conf" / "train.yaml").sampling) == list(SAMPLING_DEFAULTS)
-    spec = importlib.util.spec_from_file_location(
-        "sampling_settings", root / "experiments" / "sampling_settings.py")
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
+    study = experiment_script("sampling_settings")
     parser = build_parser()
     values = {"keep_eos": ("true", True), "top_k": ("5", 5), "max_vertices": ("100", 100),
               "coarse_vertices": ("24", 24), "rerank": ("4", 4), "rerank_branch": ("24", 24),
@@ -590,11 +596,7 @@ def test_loss_by_kind_counts_vertices_and_ids_of_real_sequences(tokenizer):
     torch.manual_seed(0)
     untrained = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, n_layer=1, n_head=2, n_embd=16,
                               max_seq_len=4096)).eval()
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location(
-        "loss_by_kind", root / "experiments" / "loss_by_kind.py")
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
+    study = experiment_script("loss_by_kind")
     pscs = [encode(generate(c, 7)) for c in ("bench", "lamp")]
     sequences = [tokenizer.encode(*encode_psc(psc, category=i)) for i, psc in enumerate(pscs)]
     summary = study.summarize(untrained, tokenizer, sequences)
