@@ -16,19 +16,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from pathlib import Path
+
+from sampling_settings import ARMESH, run, subset_args
 
 from armesh.model.checkpoint import read_checkpoint
 
 HERE = Path(__file__).resolve().parent
 LABELS = ("vertex_label", "triangle_label", "edge_label", "midpoint")
-
-
-def run(cmd: list[str]) -> None:
-    print("+", " ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True)
 
 
 def study(run_dir: Path, reference: str | None, points: int, per_category: int | None = None,
@@ -40,10 +36,9 @@ def study(run_dir: Path, reference: str | None, points: int, per_category: int |
     checkpoint = run_dir / "checkpoints" / "last.ckpt"
     _, info = read_checkpoint(checkpoint)
     if not (out / "evaluation.json").exists():
-        subset = [] if per_category is None else ["--reference-per-category", str(per_category)]
-        run([sys.executable, "-m", "armesh.cli.main", "evaluate", str(run_dir / "samples"),
+        run([*ARMESH, "evaluate", str(run_dir / "samples"),
              "--reference", reference or info.cache_dir, "--train", info.cache_dir, "--no-fid",
-             "--points", str(points), "-o", str(out), *subset])
+             "--points", str(points), "-o", str(out), *subset_args(per_category)])
     if loss and not (out / "loss_by_kind.json").exists():
         run([sys.executable, str(HERE / "loss_by_kind.py"), str(checkpoint), "--samples",
              str(run_dir / "samples"), "-n", "128", "-o", str(out / "loss_by_kind.md")])

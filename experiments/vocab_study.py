@@ -37,25 +37,25 @@ def tokens_per_s(run_dir: Path) -> float:
     return statistics.median(values) if values else float("nan")
 
 
-def split_names(run_dir: Path, split: str) -> dict[str, object]:
-    """The run's cache's sequences of one split, by name (shape#copy)."""
-    _, info = read_checkpoint(run_dir / "checkpoints" / "last.ckpt")
-    shards = TokenShards(info.cache_dir, split, shuffle=False)
+def split_names(cache_dir: str, split: str) -> dict[str, object]:
+    """A cache's sequences of one split, by name (shape#copy)."""
+    shards = TokenShards(cache_dir, split, shuffle=False)
     return {meta["name"]: ids for ids, meta in shards.samples(with_info=True)}
 
 
-def common_loss(run_dirs: list[Path], n_train: int) -> list[dict]:
+def common_loss(run_dirs: list[Path], caches: list[str], n_train: int) -> list[dict]:
     """Per run, loss_by_kind's summary of the val sequences every run kept and of n_train
     of the train sequences every run kept, spread over the categories; kept in
     RUN_DIR/study_val/."""
-    results, by_run = [], [{s: split_names(d, s) for s in ("train", "val")} for d in run_dirs]
+    results, by_run = [], [{s: split_names(c, s) for s in ("train", "val")} for c in caches]
     common = {s: sorted(set.intersection(*(set(r[s]) for r in by_run))) for s in by_run[0]}
     # names sort by category, so a head would be benches only: take an even spread
     common["train"] = common["train"][::max(1, len(common["train"]) // n_train)][:n_train]
     for run_dir, sequences in zip(run_dirs, by_run):
         path = run_dir / "study_val" / "common_loss.json"
-        if path.exists() and json.loads(path.read_text())["names"] == common:
-            results.append(json.loads(path.read_text()))
+        kept = json.loads(path.read_text()) if path.exists() else {}
+        if kept.get("names") == common:
+            results.append(kept)
             continue
         model, tokenizer, _ = load_checkpoint(run_dir / "checkpoints" / "last.ckpt")
         result = {s: summarize(model, tokenizer, [sequences[s][n] for n in names])
@@ -66,8 +66,7 @@ def common_loss(run_dirs: list[Path], n_train: int) -> list[dict]:
     return results
 
 
-def row(name: str, run_dir: Path, result: dict, loss: dict) -> str:
-    _, info = read_checkpoint(run_dir / "checkpoints" / "last.ckpt")
+def row(name: str, run_dir: Path, info, result: dict, loss: dict) -> str:
     full = max(result["evaluation"]["rows"], key=lambda r: r["ratio"])
     novelty = result["evaluation"]["novelty"]["training shapes"]
     return (f"| {name} | {info.model['vocab_size']} | {loss['val']['n']} | "
@@ -99,9 +98,12 @@ def main(argv=None) -> None:
     results = {name: study(d, None, args.points, args.reference_per_category, "study_val",
                            loss=False)
                for name, d in runs.items()}
-    losses = common_loss(list(runs.values()), args.train_sequences)
+    infos = {name: read_checkpoint(d / "checkpoints" / "last.ckpt")[1]
+             for name, d in runs.items()}
+    losses = common_loss(list(runs.values()), [i.cache_dir for i in infos.values()],
+                         args.train_sequences)
     for (name, run_dir), loss in zip(runs.items(), losses):
-        lines.append(row(name, run_dir, results[name], loss))
+        lines.append(row(name, run_dir, infos[name], results[name], loss))
     text = "\n".join(lines)
     print(text)
     args.output.write_text(text + "\n")
