@@ -1,6 +1,7 @@
 """Every experiment config composes and runs fast_dev_run on the CPU (tiny model); a
 missing or wrong path stops with one line."""
 
+import json
 import os
 import pickle
 import shutil
@@ -333,6 +334,13 @@ def test_demo_ends_with_samples_of_every_category(tmp_path, data_paths, capsys):
     rows = json.loads((out / "samples.json").read_text())
     assert [r["category"] for r in rows] == ["chair", "table", "bench", "lamp"]
     assert (out / "contact_sheet.png").stat().st_size > 0
+    from armesh.generate.writer import write_pictures
+
+    drawn = {p.name: p.read_bytes() for p in out.glob("*.png")}
+    for path in out.glob("*.png"):
+        path.unlink()
+    assert write_pictures(out, (0.1, 0.2, 0.5, 1.0)) == out / "contact_sheet.png"
+    assert {p.name: p.read_bytes() for p in out.glob("*.png")} == drawn  # drawn again, same
 
 
 @pytest.mark.parametrize("kind", ["face_order", "bpt"])
@@ -431,3 +439,129 @@ def test_resume_refuses_a_checkpoint_of_another_tokenizer(tmp_path, data_paths):
         other.data.vocab_size = 650  # another BPE: another cache, other ids
     with pytest.raises(CheckpointError, match="another tokenizer"):
         train(other)
+
+
+def budget_run(tmp_path, data_paths, max_steps, **budget):
+    """A real demo run under a TimeBudget; returns its last checkpoint."""
+    import torch
+
+    cfg = real_steps(compose_tiny("demo", tmp_path, data_paths), max_steps)
+    with open_dict(cfg):
+        cfg.trainer.val_check_interval = 10_000  # no validation: time only training steps
+        cfg.callbacks.sample_at_end.pictures = False
+        cfg.module.warmup_steps = 0  # a run this short would end inside the warm-up
+        cfg.callbacks.time_budget = {"_target_": "armesh.callbacks.TimeBudget", **budget}
+    train(cfg)
+    return torch.load(tmp_path / "out" / "checkpoints" / "last.ckpt", map_location="cpu",
+                      weights_only=False)
+
+
+class StepClock:
+    """A clock that moves one second each time it is read: the plan becomes exact."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def monotonic(self):
+        self.now += 1.0
+        return self.now
+
+
+def test_time_budget_ends_the_run_annealed_at_its_planned_step(tmp_path, data_paths,
+                                                               monkeypatch):
+    import armesh.callbacks
+    from armesh.model.module import warmup_cosine
+
+    monkeypatch.setattr(armesh.callbacks, "time", StepClock())
+    checkpoint = budget_run(tmp_path, data_paths, 1_000_000, minutes=0.1, skip_steps=2,
+                            measure_steps=4, margin=0.0)
+    # clock reads: 1 at the start, 2 after step 2, 3 after step 6: 0.25 s per step, and
+    # 6 - 2 s left of the 6-s budget hold 16 more steps
+    state = next(v for k, v in checkpoint["callbacks"].items() if k.startswith("TimeBudget"))
+    assert state["planned_steps"] == 22
+    assert checkpoint["global_step"] == 22  # stopped at the plan, not at max_steps
+    hparams = checkpoint["hyper_parameters"]
+    assert hparams["total_steps"] == 22  # the cosine schedule ends where the run does
+    scheduler = checkpoint["lr_schedulers"][0]
+    expected = warmup_cosine(scheduler["last_epoch"], 0, 22, hparams["min_lr_ratio"])
+    assert scheduler["last_epoch"] >= 21
+    assert scheduler["_last_lr"][0] == pytest.approx(hparams["lr"] * expected, rel=1e-9)
+    assert expected < hparams["min_lr_ratio"] * 1.01  # annealed: at the schedule's floor
+
+
+def test_time_budget_keeps_max_steps_as_the_upper_bound(tmp_path, data_paths):
+    checkpoint = budget_run(tmp_path, data_paths, 8, minutes=60, skip_steps=1,
+                            measure_steps=2)
+    assert checkpoint["global_step"] == 8
+    assert checkpoint["hyper_parameters"]["total_steps"] == 8
+    samples = tmp_path / "out" / "samples"
+    assert (samples / "samples.json").exists() and not list(samples.glob("*.png"))
+
+
+def test_time_budget_plan_survives_a_resume():
+    from types import SimpleNamespace
+
+    from lightning.fabric.utilities.data import AttributeDict
+
+    from armesh.callbacks import TimeBudget
+
+    before = TimeBudget(minutes=5)
+    before.planned_steps = 120
+    resumed = TimeBudget(minutes=5)
+    resumed.load_state_dict(before.state_dict())
+    trainer = SimpleNamespace(global_step=60, is_global_zero=True, fit_loop=SimpleNamespace(
+        epoch_loop=SimpleNamespace(max_steps=9000)))
+    module = SimpleNamespace(hparams=AttributeDict(total_steps=9000))
+    resumed.on_train_start(trainer, module)
+    assert trainer.fit_loop.epoch_loop.max_steps == 120 and module.hparams.total_steps == 120
+    resumed.on_train_batch_end(trainer, module, None, None, 0)  # no second plan
+    assert resumed.planned_steps == 120
+    with pytest.raises(ValueError):
+        TimeBudget(minutes=0)
+
+
+def test_gpu_generalize_bundle_dry_run_and_fetch(tmp_path):
+    """Issue 10's prepared device call, end to end on the CPU: the bundle of a (tiny)
+    cache, the device steps with the tiny model, and fetch's pictures and evaluation."""
+    script = [sys.executable, str(ROOT / "experiments" / "gpu_generalize.py")]
+    tiny = ["data.source.n_per_category=2", "data.n_augment=0", "data.vocab_size=700",
+            "data.val_fraction=0.3", "data.context=4096", "data.max_tokens=4096"]
+    env = {**os.environ, "WANDB_MODE": "offline"}
+
+    def run(*args):
+        proc = subprocess.run([*args], cwd=tmp_path, env=env, capture_output=True, text=True,
+                              timeout=600)
+        assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+        return proc.stdout
+
+    bundle = ["--bundle", str(tmp_path / "bundle")]
+    missing = subprocess.run([*script, "bundle", "--no-wheels", *bundle, *tiny], cwd=tmp_path,
+                             env=env, capture_output=True, text=True, timeout=300)
+    assert missing.returncode != 0 and "armesh preprocess" in missing.stderr
+    run(sys.executable, "-m", "armesh.cli.main", "preprocess", "-q", "--experiment",
+        "procedural_generalize", *tiny)
+    assert "MiB of 64" in run(*script, "bundle", "--no-wheels", *bundle,
+                              "--cache-root", str(tmp_path / "data" / "cache"), *tiny)
+    out = tmp_path / "out"
+    run(*script, "device", "--dry-run", *bundle, "--out", str(out), "--work",
+        str(tmp_path / "work"), "--minutes", "0.1", *tiny, "callbacks.time_budget.skip_steps=1",
+        "callbacks.time_budget.measure_steps=2", "callbacks.sample_at_end.n_samples=4",
+        "callbacks.sample_at_end.max_tokens=48")
+    log = (out / "train_stdout.log").read_text()
+    assert "TimeBudget:" in log and "4 samples" in log
+    fetched = tmp_path / "fetched"
+    text = run(*script, "fetch", str(out / "gpu_generalize.tar.gz"), "-o", str(fetched),
+               "--reference", "procedural:100000:1", "--train",
+               str(next((tmp_path / "bundle" / "cache").iterdir())), "--points", "256")
+    samples = fetched / "samples"
+    assert f"contact sheet: {samples / 'contact_sheet.png'}" in text
+    assert len(list(samples.glob("sample_*.png"))) == 8  # a picture and a LOD strip each
+    import tarfile
+
+    with tarfile.open(out / "gpu_generalize.tar.gz") as tar:
+        names = tar.getnames()
+    assert "samples/samples.json" in names and "csv/version_0/metrics.csv" in names
+    assert not [n for n in names if n.endswith((".html", ".png"))]  # drawn here, not there
+    result = json.loads((samples / "evaluation.json").read_text())
+    assert result["novelty"]["training shapes"]["n_samples"] == 4
+    assert (fetched / "csv").exists() and (fetched / "gpu_generalize.log").exists()

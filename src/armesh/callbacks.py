@@ -1,5 +1,6 @@
 """Lightning callbacks: sample during training and log the paper's metrics
-(`SampleMetrics`); sample once training ends and write the samples (`SampleAtEnd`).
+(`SampleMetrics`); sample once training ends and write the samples (`SampleAtEnd`); fit
+a run, learning-rate schedule included, into a wall-clock budget (`TimeBudget`).
 
 At every `every_n_validations`-th validation run, on rank zero, the model samples
 `n_samples` shapes with the constrained sampler (shared equally among the categories,
@@ -13,11 +14,13 @@ folder as `samples/step<global step>.png` and, with a wandb logger, logged as an
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import lightning as L
 
-__all__ = ["SampleMetrics", "SampleAtEnd", "sample_module", "validation_references"]
+__all__ = ["SampleMetrics", "SampleAtEnd", "TimeBudget", "sample_module",
+           "validation_references"]
 
 
 def sample_module(pl_module, n: int, seed: int = 0, **settings):
@@ -124,12 +127,14 @@ def weights_of(trainer) -> str:
 class SampleAtEnd(L.Callback):
     """Once training ends (rank zero): `n_samples` samples, shared equally among the
     categories, written by `armesh generate`'s writer into `output_dir` (PSCs, OBJs per
-    ratio, viewer pages, `contact_sheet.png` with a row per category); prints where."""
+    ratio, viewer pages, `contact_sheet.png` with a row per category); prints where.
+    `pictures=False` writes no PNGs (a GPU host without a renderer: render them later)."""
 
     def __init__(self, output_dir: str, n_samples: int = 32, seed: int = 0,
-                 ratios=(0.1, 0.2, 0.5, 1.0), max_tokens: int | None = None):
+                 ratios=(0.1, 0.2, 0.5, 1.0), max_tokens: int | None = None,
+                 pictures: bool = True):
         self.output_dir, self.n_samples, self.seed = output_dir, n_samples, seed
-        self.ratios, self.max_tokens = tuple(ratios), max_tokens
+        self.ratios, self.max_tokens, self.pictures = tuple(ratios), max_tokens, pictures
 
     def on_fit_end(self, trainer, pl_module):
         if not trainer.is_global_zero or trainer.fast_dev_run:
@@ -139,7 +144,75 @@ class SampleAtEnd(L.Callback):
         samples = sample_module(pl_module, self.n_samples, self.seed, max_tokens=self.max_tokens)
         summary = write_samples(samples, self.output_dir, self.ratios,
                                 category_names=pl_module.info.categories,
+                                pictures=self.pictures,
                                 sampling_meta={"checkpoint": weights_of(trainer),
                                                "seed": self.seed})
+        where = (f"contact sheet: {Path(self.output_dir) / 'contact_sheet.png'}"
+                 if self.pictures else "no pictures (armesh.generate.writer.write_pictures "
+                 "draws them)")
         print(f"{len(samples)} samples (stops: {stop_counts(summary)}) -> {self.output_dir}; "
-              f"contact sheet: {Path(self.output_dir) / 'contact_sheet.png'}", flush=True)
+              f"{where}", flush=True)
+
+
+class TimeBudget(L.Callback):
+    """Ends training, learning-rate schedule included, within `minutes` of wall-clock time.
+
+    `trainer.max_time` alone stops a run wherever the time runs out: mid-schedule, at a
+    high learning rate. This callback times `measure_steps` optimizer steps (after
+    `skip_steps`, which pay for compilation and warm-up), then plans the run's last step
+    from the time left, less `margin` of the budget for validation and the end, and sets
+    both `max_steps` and the module's cosine `total_steps` to it, so the run ends
+    annealed. `max_steps` stays an upper bound. Every rank takes rank zero's plan. The
+    plan travels in checkpoints: a resumed run keeps it instead of planning again."""
+
+    def __init__(self, minutes: float, measure_steps: int = 50, skip_steps: int = 10,
+                 margin: float = 0.1):
+        if minutes <= 0 or measure_steps < 1 or skip_steps < 0 or not 0 <= margin < 1:
+            raise ValueError("TimeBudget needs minutes > 0, measure_steps >= 1, "
+                             "skip_steps >= 0 and 0 <= margin < 1")
+        self.seconds, self.margin = minutes * 60.0, margin
+        self.measure_steps, self.skip_steps = measure_steps, skip_steps
+        self.planned_steps: int | None = None
+        self._started = self._mark = None
+        self._first_step = 0
+
+    def state_dict(self):
+        return {"planned_steps": self.planned_steps}
+
+    def load_state_dict(self, state_dict):
+        self.planned_steps = state_dict.get("planned_steps")
+
+    def on_train_start(self, trainer, pl_module):
+        self._started, self._mark = time.monotonic(), None
+        self._first_step = trainer.global_step
+        if self.planned_steps is not None:
+            apply_last_step(trainer, pl_module, self.planned_steps)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if self.planned_steps is not None:
+            return
+        done = trainer.global_step - self._first_step
+        if self._mark is None and done >= self.skip_steps:
+            self._mark = (time.monotonic(), done)
+        elif self._mark is not None and done - self._mark[1] >= self.measure_steps:
+            now = time.monotonic()
+            step_s = (now - self._mark[0]) / (done - self._mark[1])
+            left = self.seconds * (1 - self.margin) - (now - self._started)
+            planned = trainer.global_step + max(0, int(left / step_s))
+            if trainer.max_steps not in (None, -1):
+                planned = min(planned, trainer.max_steps)
+            self.planned_steps = int(trainer.strategy.broadcast(planned, src=0))
+            apply_last_step(trainer, pl_module, self.planned_steps)
+            warmup = pl_module.hparams.get("warmup_steps", 0)
+            if trainer.is_global_zero:
+                print(f"TimeBudget: {step_s:.3f} s per step; training ends at step "
+                      f"{self.planned_steps} (budget {self.seconds / 60:.1f} min)"
+                      + (f", inside the {warmup}-step warm-up: the learning rate never "
+                         f"decays" if self.planned_steps <= warmup else ""), flush=True)
+
+
+def apply_last_step(trainer, pl_module, step: int) -> None:
+    """Make `step` the run's last step and the end of its learning-rate schedule."""
+    trainer.fit_loop.epoch_loop.max_steps = step
+    if "total_steps" in pl_module.hparams:
+        pl_module.hparams.total_steps = step

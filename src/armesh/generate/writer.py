@@ -50,16 +50,42 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
         if pictures:
             images.append(_write_pictures(lod, stem, ratios))
     if images:
-        from armesh.eval.render import contact_sheet, save_png
-
-        save_png(out / "contact_sheet.png",
-                 contact_sheet(images, columns=sheet_columns(summary),
-                               labels=[sheet_label(d) for d in summary]))
+        write_contact_sheet(out, images, summary)
     with atomic_write(out / "samples.json", "w") as f:
         json.dump(summary, f, indent=1)
     write_index(out / "index.html", [(f"sample {d['sample']}: {d['vertices']} vertices",
                                       d["viewer"]) for d in summary], "armesh samples")
     return summary
+
+
+def write_pictures(out, ratios) -> Path:
+    """Draw the pictures and the contact sheet of a folder written with `pictures=False`
+    (on a GPU host with no renderer, say), from its `samples.json` and each sample's PSC
+    (or its OBJ per ratio); returns the contact sheet's path."""
+    from armesh.geometry.io import load
+    from armesh.geometry.psc import PSC
+
+    out = Path(out)
+    summary = json.loads((out / "samples.json").read_text())
+    images = []
+    for row in summary:
+        stem = out / f"sample_{row['sample']:03d}"
+        if Path(f"{stem}.psc.jsonl").exists():
+            lod = PSC.load(f"{stem}.psc.jsonl").lod
+        else:
+            def lod(ratio, stem=stem):
+                return load(f"{stem}_r{round(ratio * 100):03d}.obj", normalize=False)
+        images.append(_write_pictures(lod, stem, ratios))
+    return write_contact_sheet(out, images, summary)
+
+
+def write_contact_sheet(out: Path, images, summary) -> Path:
+    from armesh.eval.render import contact_sheet, save_png
+
+    path = Path(out) / "contact_sheet.png"
+    save_png(path, contact_sheet(images, columns=sheet_columns(summary),
+                                 labels=[sheet_label(d) for d in summary]))
+    return path
 
 
 def write_ids(sample, path, meta: dict) -> None:
