@@ -66,13 +66,13 @@ def tracked_bytes() -> int:
 def bundle(args) -> int:
     from importlib.metadata import version
 
-    from armesh.data.preprocess import verify_shards
+    from armesh.data.preprocess import ShardError, verify_shards
 
     source = cache_of(args.overrides, args.cache_root.resolve())
     folder = args.bundle
     try:
         verify_shards(source)
-    except Exception as exc:
+    except ShardError as exc:
         raise SystemExit(f"gpu_generalize: {source}: no complete token cache ({exc}); build "
                          f"it first: armesh preprocess --experiment procedural_generalize")
     target = folder / "cache" / source.name
@@ -129,13 +129,14 @@ def device(args) -> int:
     out = Path(args.out or os.environ.get("OUT") or ROOT / "device_out")
     out.mkdir(parents=True, exist_ok=True)
     work = Path(args.work)
-    log = open(out / "gpu_generalize.log", "w")
+    log = out / "gpu_generalize.log"
+    log.write_text("")
 
     def note(text):
         line = f"[{time.monotonic() - start:6.1f} s] {text}"
         print(line, flush=True)
-        log.write(line + "\n")
-        log.flush()
+        with log.open("a") as f:  # a killed command still leaves what it got to
+            f.write(line + "\n")
 
     folder, site = args.bundle, work / "site"
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "WANDB_MODE": "offline"}
@@ -173,8 +174,7 @@ def device(args) -> int:
         except subprocess.TimeoutExpired:
             code = "timeout"
     note(f"training and sampling ended: {code}")
-    pack(run_dir, out / "gpu_generalize.tar.gz", [out / "gpu_generalize.log",
-                                                  out / "train_stdout.log"])
+    pack(run_dir, out / "gpu_generalize.tar.gz", [log, out / "train_stdout.log"])
     note(f"packed {out / 'gpu_generalize.tar.gz'}")
     return 0 if code == 0 else 1
 
@@ -228,7 +228,7 @@ def main(argv=None) -> int:
     p.add_argument("--rows", type=int, default=16, help="packed rows per step (2,048 ids each)")
     p.add_argument("--workers", type=int, default=12, help="loader processes (grammar states)")
     p.add_argument("--lr", type=float, default=6e-4, help="GPT-2 small's rate for 12 x 768")
-    p.add_argument("--val-every", type=int, default=500)
+    p.add_argument("--val-every", type=int, default=250)
     p.add_argument("--minutes", type=float, help="training budget (default: what the deadline "
                    "leaves after gpu_check, the setup, the sampling and the tar)")
     p.add_argument("--work", default="/tmp/gpu_generalize")
