@@ -370,6 +370,15 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
         assert decoded.complex.n_triangles == row["triangles"]
         assert (tmp_path / "out" / "samples" / f"sample_{row['sample']:03d}_r010.obj").exists()
     assert list((tmp_path / "out" / "samples").glob("step*.png"))  # SampleMetrics ran
+    from armesh.generate.writer import write_pictures
+
+    samples = tmp_path / "out" / "samples"
+    drawn = {p.name: p.read_bytes() for p in samples.glob("*.png")
+             if not p.name.startswith("step")}
+    for name in drawn:
+        (samples / name).unlink()
+    write_pictures(samples, (0.1, 0.2, 0.5, 1.0))  # no PSC here: from the OBJs per ratio
+    assert {name: (samples / name).read_bytes() for name in drawn} == drawn
     # the command line: generate, then evaluate the face-order samples
     from armesh.cli.main import main
 

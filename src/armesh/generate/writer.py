@@ -62,7 +62,8 @@ def write_pictures(out, ratios) -> Path:
     """Draw the pictures and the contact sheet of a folder written with `pictures=False`
     (on a GPU host with no renderer, say), from its `samples.json` and each sample's PSC
     (or its OBJ per ratio); returns the contact sheet's path."""
-    from armesh.geometry.io import load
+    from armesh.geometry.complex import SimplicialComplex
+    from armesh.geometry.io import read_arrays
     from armesh.geometry.psc import PSC
 
     out = Path(out)
@@ -73,8 +74,9 @@ def write_pictures(out, ratios) -> Path:
         if Path(f"{stem}.psc.jsonl").exists():
             lod = PSC.load(f"{stem}.psc.jsonl").lod
         else:
-            def lod(ratio, stem=stem):
-                return load(f"{stem}_r{round(ratio * 100):03d}.obj", normalize=False)
+            def lod(ratio, stem=stem):  # as written: no cleaning, no normalization
+                arrays = read_arrays(f"{stem}_r{round(ratio * 100):03d}.obj")
+                return SimplicialComplex.from_simplices(*arrays)  # OBJ keeps no face edges
         images.append(_write_pictures(lod, stem, ratios))
     return write_contact_sheet(out, images, summary)
 
