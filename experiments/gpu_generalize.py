@@ -28,7 +28,6 @@ setup, 120 s for the 64 samples and 10 s for the tar are kept back: training get
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import subprocess
@@ -202,15 +201,13 @@ def fetch(args) -> int:
     if not (samples / "samples.json").exists():
         raise SystemExit(f"gpu_generalize: {args.tar} holds no samples (see its logs in "
                          f"{target})")
-    sheet = write_pictures(samples, (0.1, 0.2, 0.5, 1.0))
+    sheet = write_pictures(samples)  # the ratios the device wrote OBJs for
     print(f"contact sheet: {sheet}")
     if args.reference:
         train = args.train or str(cache_of(args.overrides, args.cache_root.resolve()))
         subprocess.run([sys.executable, "-m", "armesh.cli.main", "evaluate", str(samples),
                         "--reference", args.reference, "--train", train, "--no-fid",
                         "--points", str(args.points)], check=True)
-    summary = json.loads((samples / "samples.json").read_text())
-    print(f"{len(summary)} samples in {samples}")
     return 0
 
 

@@ -58,16 +58,20 @@ def write_samples(samples, out, ratios, *, category_names=(), sampling_meta: dic
     return summary
 
 
-def write_pictures(out, ratios) -> Path:
+def write_pictures(out, ratios=None) -> Path:
     """Draw the pictures and the contact sheet of a folder written with `pictures=False`
     (on a GPU host with no renderer, say), from its `samples.json` and each sample's PSC
-    (or its OBJ per ratio); returns the contact sheet's path."""
+    (or its OBJ per ratio); `ratios` default to those the folder has OBJs for. Returns
+    the contact sheet's path."""
     from armesh.geometry.complex import SimplicialComplex
     from armesh.geometry.io import read_arrays
     from armesh.geometry.psc import PSC
 
     out = Path(out)
     summary = json.loads((out / "samples.json").read_text())
+    if ratios is None and summary:
+        first = f"sample_{summary[0]['sample']:03d}_r"
+        ratios = sorted(int(p.stem[len(first):]) / 100 for p in out.glob(f"{first}*.obj"))
     images = []
     for row in summary:
         stem = out / f"sample_{row['sample']:03d}"
