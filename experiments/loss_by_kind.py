@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from armesh.data.datamodule import TokenShards
+from armesh.data.sources import first_per_category
 from armesh.generate.rank import token_nll
 from armesh.model.checkpoint import load_checkpoint
 from armesh.tokens.layout import BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, VLABEL0
@@ -96,11 +97,30 @@ def summarize(model, tokenizer, sequences) -> dict:
                         for k, (s, n) in totals.items()}}
 
 
+def spread_over_categories(cache_dir, split: str, n: int, n_categories: int) -> list:
+    """n sequences of a split, an equal share of each category (shards are written
+    category by category, so the split's head would be chairs only)."""
+    records = TokenShards(cache_dir, split, shuffle=False).samples(with_info=True)
+    groups = first_per_category(records, max(1, n // max(n_categories, 1)),
+                                lambda record: record[1]["category"])
+    return [ids for group in groups.values() for ids, _ in group]
+
+
+def drawn_ids(record: dict, eos_id: int) -> list:
+    """A sample's ids as the model drew them: the sampler closes a sequence cut at its
+    token or vertex budget with an EOS the model did not choose, which is dropped."""
+    ids = [int(t) for t in record["ids"]]
+    if record.get("sampling", {}).get("stop") != "eos" and ids and ids[-1] == eos_id:
+        ids = ids[:-1]
+    return ids
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint", type=Path)
     parser.add_argument("--samples", type=Path, help="a folder of sample_*.ids.json")
-    parser.add_argument("-n", type=int, default=128, help="sequences per split")
+    parser.add_argument("-n", type=int, default=128,
+                        help="sequences per split, spread evenly over the categories")
     parser.add_argument("-o", "--output", type=Path)
     args = parser.parse_args(argv)
     model, tokenizer, info = load_checkpoint(args.checkpoint)
@@ -108,15 +128,14 @@ def main(argv=None):
         raise SystemExit("loss_by_kind reads PSC models only")
     result = {}
     for split in ("train", "val"):
-        shards = TokenShards(info.cache_dir, split, shuffle=False)
-        seqs = [ids for ids, _ in zip(shards.samples(), range(args.n))]
+        seqs = spread_over_categories(info.cache_dir, split, args.n, info.n_categories)
         result[split] = summarize(model, tokenizer, seqs)
         if split == "val" and info.n_categories > 1:  # does the category token matter?
             result["val, wrong category"] = summarize(
                 model, tokenizer, [wrong_category(ids, tokenizer, info.n_categories)
                                    for ids in seqs])
     if args.samples:
-        seqs = [json.loads(p.read_text())["ids"]
+        seqs = [drawn_ids(json.loads(p.read_text()), tokenizer.eos_id)
                 for p in sorted(args.samples.glob("sample_*.ids.json"))[:args.n]]
         result["own samples"] = summarize(model, tokenizer, seqs)
     lines = ["| sequences | n | NLL/token | NLL/vertex | ids/vertex | " + " | ".join(KINDS) + " |",

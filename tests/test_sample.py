@@ -609,3 +609,32 @@ def test_loss_by_kind_counts_vertices_and_ids_of_real_sequences(tokenizer):
         np.mean([(len(ids) - 1) / v for ids, v in zip(sequences, vertices)]))
     # every predicted id is charged to a kind but the category token after BOS
     assert sum(k["tokens"] for k in summary["by_kind"].values()) == sum(map(len, nll)) - 2
+
+
+def test_loss_by_kind_spreads_real_sequences_over_categories_and_drops_the_samplers_eos(
+        tiny_checkpoint):
+    """The study compares real sequences with the model's own samples (an equal share per
+    category), so its real ones must not be the split's head (one category), and a
+    sample's NLL must not count the EOS the sampler adds to a cut sequence."""
+    import json
+
+    from armesh.data.datamodule import TokenShards
+    from armesh.model.checkpoint import load_checkpoint
+    study = experiment_script("loss_by_kind")
+    _, tokenizer, info = load_checkpoint(tiny_checkpoint)
+    records = list(TokenShards(info.cache_dir, "train", shuffle=False).samples(with_info=True))
+    present = {meta["category"] for _, meta in records}
+    assert records[0][1]["category"] == records[1][1]["category"]  # the head is one category
+    picked = study.spread_over_categories(info.cache_dir, "train", 4, info.n_categories)
+    first = tokenizer.category_id(0)
+    assert len(picked) == len(present) > 1
+    assert len({int(ids[1]) - first for ids in picked}) == len(present)
+    files = sorted((tiny_checkpoint.parents[1] / "samples").glob("sample_*.ids.json"))
+    assert files
+    for path in files:
+        record = json.loads(path.read_text())
+        ids = [int(t) for t in record["ids"]]
+        assert ids[-1] == tokenizer.eos_id  # the written sequence is always closed
+        drawn = study.drawn_ids(record, tokenizer.eos_id)
+        assert drawn == (ids if record["sampling"]["stop"] == "eos" else ids[:-1])
+    assert any(json.loads(p.read_text())["sampling"]["stop"] != "eos" for p in files)
