@@ -21,14 +21,15 @@ from armesh.data.datamodule import TokenShards, grammar_states_of, pack_rows
 
 
 def time_batches(cache: Path, context: int, rows: int, batches: int,
-                 states: bool) -> tuple[float, int]:
-    """(seconds, real ids) for `batches` packed batches of `rows` x `context` ids."""
+                 states: bool) -> tuple[float, int, int]:
+    """(seconds, batches made, real ids) for up to `batches` packed batches of `rows` x
+    `context` ids (fewer where the split runs out)."""
     shards = TokenShards(cache, "train", shuffle=True)
     states_of = grammar_states_of(cache) if states else None
-    start, ids = time.perf_counter(), 0
+    start, made, ids = time.perf_counter(), 0, 0
     for batch in islice(pack_rows(shards, context, rows, states_of), batches):
-        ids += int((batch["doc_ids"] >= 0).sum())
-    return time.perf_counter() - start, ids
+        made, ids = made + 1, ids + int((batch["doc_ids"] >= 0).sum())
+    return time.perf_counter() - start, made, ids
 
 
 def main(argv=None) -> None:
@@ -46,10 +47,10 @@ def main(argv=None) -> None:
              "",
              "| grammar states | batches | ids/s | ms per batch |", "|---|---|---|---|"]
     for states in (False, True):
-        seconds, ids = time_batches(args.cache, args.context, args.rows, args.batches,
-                                    states)
-        lines.append(f"| {'yes' if states else 'no'} | {args.batches} | {ids / seconds:,.0f} "
-                     f"| {1000 * seconds / args.batches:.1f} |")
+        seconds, made, ids = time_batches(args.cache, args.context, args.rows, args.batches,
+                                          states)
+        lines.append(f"| {'yes' if states else 'no'} | {made} | {ids / seconds:,.0f} "
+                     f"| {1000 * seconds / max(made, 1):.1f} |")
     text = "\n".join(lines) + "\n"
     print(text)
     args.output.write_text(text)

@@ -99,7 +99,7 @@ def summarize(model, tokenizer, sequences) -> dict:
 
 def spread_over_categories(cache_dir, split: str, n: int, n_categories: int) -> list:
     """n sequences of a split, an equal share of each category (shards are written
-    category by category, so the split's head would be chairs only)."""
+    category by category, so the split's head would be its first category only)."""
     records = TokenShards(cache_dir, split, shuffle=False).samples(with_info=True)
     groups = first_per_category(records, max(1, n // max(n_categories, 1)),
                                 lambda record: record[1]["category"])
