@@ -76,11 +76,9 @@ def bundle(args) -> int:
                          f"it first: armesh preprocess --experiment procedural_generalize")
     target = folder / "cache" / source.name
     shutil.rmtree(folder / "cache", ignore_errors=True)
-    (target / "shards").mkdir(parents=True)
+    shutil.copytree(source / "shards", target / "shards")
     for name in ("meta.json", "tokenizer.json"):
         shutil.copy2(source / name, target / name)
-    for shard in (source / "shards").iterdir():
-        shutil.copy2(shard, target / "shards" / shard.name)
     wheels = folder / "wheels"
     if not args.no_wheels:
         shutil.rmtree(wheels, ignore_errors=True)

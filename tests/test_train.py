@@ -334,13 +334,20 @@ def test_demo_ends_with_samples_of_every_category(tmp_path, data_paths, capsys):
     rows = json.loads((out / "samples.json").read_text())
     assert [r["category"] for r in rows] == ["chair", "table", "bench", "lamp"]
     assert (out / "contact_sheet.png").stat().st_size > 0
+    assert_pictures_redrawn(out)
+
+
+def assert_pictures_redrawn(samples):
+    """write_pictures redraws a sample folder's PNGs (not SampleMetrics' step*.png) byte
+    for byte."""
     from armesh.generate.writer import write_pictures
 
-    drawn = {p.name: p.read_bytes() for p in out.glob("*.png")}
-    for path in out.glob("*.png"):
-        path.unlink()
-    assert write_pictures(out, (0.1, 0.2, 0.5, 1.0)) == out / "contact_sheet.png"
-    assert {p.name: p.read_bytes() for p in out.glob("*.png")} == drawn  # drawn again, same
+    drawn = {p.name: p.read_bytes() for p in samples.glob("*.png")
+             if not p.name.startswith("step")}
+    for name in drawn:
+        (samples / name).unlink()
+    assert write_pictures(samples, (0.1, 0.2, 0.5, 1.0)) == samples / "contact_sheet.png"
+    assert {name: (samples / name).read_bytes() for name in drawn} == drawn
 
 
 @pytest.mark.parametrize("kind", ["face_order", "bpt"])
@@ -370,15 +377,7 @@ def test_face_tokenizer_runs_end_to_end(kind, tmp_path, data_paths):
         assert decoded.complex.n_triangles == row["triangles"]
         assert (tmp_path / "out" / "samples" / f"sample_{row['sample']:03d}_r010.obj").exists()
     assert list((tmp_path / "out" / "samples").glob("step*.png"))  # SampleMetrics ran
-    from armesh.generate.writer import write_pictures
-
-    samples = tmp_path / "out" / "samples"
-    drawn = {p.name: p.read_bytes() for p in samples.glob("*.png")
-             if not p.name.startswith("step")}
-    for name in drawn:
-        (samples / name).unlink()
-    write_pictures(samples, (0.1, 0.2, 0.5, 1.0))  # no PSC here: from the OBJs per ratio
-    assert {name: (samples / name).read_bytes() for name in drawn} == drawn
+    assert_pictures_redrawn(tmp_path / "out" / "samples")  # no PSC here: from the OBJs
     # the command line: generate, then evaluate the face-order samples
     from armesh.cli.main import main
 
