@@ -21,7 +21,7 @@ import numpy as np
 
 from armesh.data.datamodule import TokenShards
 from armesh.data.sources import first_per_category
-from armesh.generate.rank import token_nll
+from armesh.generate.rank import closed_by_sampler, token_nll
 from armesh.model.checkpoint import load_checkpoint
 from armesh.tokens.layout import BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, VLABEL0
 
@@ -110,7 +110,7 @@ def drawn_ids(record: dict, eos_id: int) -> list:
     """A sample's ids as the model drew them: the sampler closes a sequence cut at its
     token or vertex budget with an EOS the model did not choose, which is dropped."""
     ids = [int(t) for t in record["ids"]]
-    if record.get("sampling", {}).get("stop") != "eos" and ids and ids[-1] == eos_id:
+    if closed_by_sampler(record.get("sampling", {}).get("stop")) and ids and ids[-1] == eos_id:
         ids = ids[:-1]
     return ids
 

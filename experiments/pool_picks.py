@@ -26,8 +26,8 @@ import numpy as np
 from sampling_settings import (ARMESH, evaluate_on_val, flag_args, parse_setting,
                                read_result, run, table)
 
-from armesh.generate.rank import (candidate_distances, local_pick, mean_nll, spread_pick,
-                                  trade_pick)
+from armesh.generate.rank import (candidate_distances, closed_by_sampler, local_pick, mean_nll,
+                                  spread_pick, trade_pick)
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import load_checkpoint
 
@@ -35,14 +35,15 @@ SUFFIXES = (".psc.jsonl", ".ids.json", "_r100.obj", ".html")
 
 
 def pool_scores(checkpoint: Path, pool: Path, rows: list[dict]) -> list[float]:
-    """Each pool sample's mean NLL per drawn id (after BOS and its category), as the
-    sampler scores candidates."""
+    """Each pool sample's mean NLL per drawn id (after BOS and its category, without the
+    EOS the sampler appended to a cut one), as the sampler scores candidates."""
     model, tokenizer, _ = load_checkpoint(checkpoint)
     model.eval()
     scores = []
     for row in rows:
         ids = json.loads((pool / f"sample_{row['sample']:03d}.ids.json").read_text())["ids"]
-        scores.append(mean_nll(model, ids, tokenizer, start=1 + (row["category"] is not None)))
+        scores.append(mean_nll(model, ids, tokenizer, start=1 + (row["category"] is not None),
+                               closed=closed_by_sampler(row["stop"])))
     return scores
 
 

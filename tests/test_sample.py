@@ -147,13 +147,14 @@ def test_label_temperature_warms_only_the_labels(tokenizer, untrained):
 
 
 def plain_scores(model, samples) -> list[float]:
-    """Each sample's mean NLL of the ids after BOS and its category, from one plain
+    """Each sample's mean NLL of the drawn ids after BOS and its category, from one plain
     forward pass (no grammar state), computed apart from armesh.generate.rank."""
     scores = []
     with torch.no_grad():
         for s in samples:
-            logits = model(torch.tensor([s.ids[:-1]]))[0]
-            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
+            drawn = s.ids if s.stop == "eos" else s.ids[:-1]  # the sampler's EOS: not drawn
+            logits = model(torch.tensor([drawn[:-1]]))[0]
+            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(drawn[1:]),
                                                     reduction="none")
             scores.append(float(nll[1:].mean()))
     return scores
@@ -169,7 +170,7 @@ def test_rerank_keeps_the_likeliest_candidate_of_each_group(tokenizer, untrained
     ranked = sample(untrained, tokenizer, n, replace(plain_settings, rerank=k), category=1,
                     n_categories=4)
     check(ranked, tokenizer)
-    scores = plain_scores(untrained, plain)  # the ids after BOS and the category
+    scores = plain_scores(untrained, plain)  # the drawn ids after BOS and the category
     picks = [int(np.argmin(scores[g * k:(g + 1) * k])) for g in range(n)]
     assert [s.ids for s in ranked] == [plain[g * k + i].ids for g, i in enumerate(picks)]
     assert any(picks)  # not always the first candidate
@@ -184,6 +185,32 @@ def test_rerank_keeps_the_likeliest_candidate_of_each_group(tokenizer, untrained
     with pytest.raises(ValueError, match="on_level"):
         sample(untrained, tokenizer, 1, replace(plain_settings, rerank=2), category=1,
                n_categories=4, on_level=lambda row, replay: None)
+
+
+def test_rerank_does_not_score_the_eos_the_sampler_appends(tokenizer, untrained):
+    """A candidate stopped at its vertex cap ends in an EOS the model did not draw: its
+    score leaves that id out (charging it would rank every cut candidate below one that
+    stopped by itself)."""
+    k, n = 3, 4
+    base = SampleSettings(max_tokens=120, min_vertices=2, max_vertices=4, batch_size=8, seed=3)
+    plain = sample(untrained, tokenizer, n * k, base, category=1, n_categories=4)
+    assert {s.stop for s in plain} == {"eos", "vertices"}
+    ranked = sample(untrained, tokenizer, n, replace(base, rerank=k), category=1,
+                    n_categories=4)
+    scores = plain_scores(untrained, plain)
+    picks = [int(np.argmin(scores[g * k:(g + 1) * k])) for g in range(n)]
+    assert [s.ids for s in ranked] == [plain[g * k + i].ids for g, i in enumerate(picks)]
+    for g, s in enumerate(ranked):
+        assert np.allclose(s.info["candidates"]["mean_nll"], scores[g * k:(g + 1) * k],
+                           atol=1e-3)
+    from armesh.generate.rank import closed_by_sampler, mean_nll
+    cut = next(s for s in plain if s.stop == "vertices")
+    assert closed_by_sampler(cut.stop) and not closed_by_sampler("eos")
+    assert mean_nll(untrained, cut.ids, tokenizer, 2, closed=True) == pytest.approx(
+        plain_scores(untrained, [cut])[0], abs=1e-4)
+    assert mean_nll(untrained, cut.ids, tokenizer, 2) != pytest.approx(
+        mean_nll(untrained, cut.ids, tokenizer, 2, closed=True), abs=1e-3)
+    assert mean_nll(untrained, cut.ids[:3], tokenizer, 2, closed=True) == float("inf")
 
 
 def test_rerank_branch_continues_one_shared_draw(tokenizer, untrained):
@@ -201,10 +228,7 @@ def test_rerank_branch_continues_one_shared_draw(tokenizer, untrained):
             assert trunk.stop == "vertices" and s.psc.n_vertices > branch
             assert s.ids[:len(trunk.ids) - 1] == trunk.ids[:-1]  # the trunk, its EOS dropped
             assert s.info["candidates"]["n"] == k
-            logits = untrained(torch.tensor([s.ids[:-1]]))[0]
-            nll = torch.nn.functional.cross_entropy(logits, torch.tensor(s.ids[1:]),
-                                                    reduction="none")
-            assert float(nll[1:].mean()) == pytest.approx(
+            assert float(plain_scores(untrained, [s])[0]) == pytest.approx(
                 min(s.info["candidates"]["mean_nll"]), abs=1e-3)
     assert len({tuple(s.ids) for s in ranked}) == n
     with pytest.raises(ValueError, match="rerank_branch"):

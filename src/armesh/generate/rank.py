@@ -22,7 +22,8 @@ import torch.nn.functional as F
 from armesh.eval.metrics import chamfer_matrix, sample_point_clouds
 from armesh.tokens.state import id_states
 
-__all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "candidate_distances",
+__all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "closed_by_sampler",
+           "candidate_distances",
            "spread_pick", "trade_pick", "local_pick"]
 
 
@@ -44,14 +45,24 @@ def token_nll(model, ids, tokenizer) -> np.ndarray:
     return F.cross_entropy(logits, target, reduction="none").cpu().numpy()
 
 
-def mean_nll(model, ids, tokenizer, start: int) -> float:
-    """Mean NLL per id of ids[start:] (the drawn ids: after BOS, category and prompt);
-    inf where nothing was drawn (a candidate cut back to its prompt ranks last)."""
+def mean_nll(model, ids, tokenizer, start: int, closed: bool = False) -> float:
+    """Mean NLL per id of the drawn ids: ids[start:] (after BOS, category and prompt),
+    less the last one if `closed`, the EOS the sampler appends to a sequence it cut at a
+    token or vertex budget (see `closed_by_sampler`). Why: the model did not choose that
+    EOS, and its NLL (about 6 nats) would rank every cut candidate below one that
+    stopped. inf where nothing was drawn (a candidate cut back to its prompt ranks last)."""
     if start < 1:
         raise ValueError(f"start {start}: ids[0] (BOS) has no prediction")
-    if start >= len(ids):
+    end = len(ids) - 1 if closed else len(ids)
+    if start >= end:
         return float("inf")
-    return float(token_nll(model, ids, tokenizer)[start - 1:].mean())
+    return float(token_nll(model, ids[:end], tokenizer)[start - 1:].mean())
+
+
+def closed_by_sampler(stop: str) -> bool:
+    """Whether a sample that stopped so ends in an EOS the sampler appended: all but
+    "eos" (the model's own stop) do, "vertices" and "budget"."""
+    return stop != "eos"
 
 
 def candidate_distances(complexes, points: int = 2048) -> np.ndarray:

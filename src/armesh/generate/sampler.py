@@ -43,7 +43,7 @@ import numpy as np
 import torch
 
 from armesh.generate.face_sampler import sample_faces
-from armesh.generate.rank import candidate_distances, mean_nll, spread_pick
+from armesh.generate.rank import candidate_distances, closed_by_sampler, mean_nll, spread_pick
 from armesh.generate.samples import Sample, SampleSettings, filtered_scores, token_budget
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import CheckpointInfo
@@ -223,7 +223,8 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
         groups = [candidates[g * k:(g + 1) * k] for g in range(n)]
     kept = []
     for group in groups:
-        scores = [mean_nll(model, made.ids, tokenizer, start) for made in group]
+        scores = [mean_nll(model, made.ids, tokenizer, start, closed_by_sampler(made.stop))
+                  for made in group]
         best = int(np.argmin(scores))  # ties: the first
         made = group[best]
         made.info["mean_nll"] = scores[best]
@@ -236,7 +237,8 @@ def _ranked(model, tokenizer, n, settings, category, n_categories, device, progr
 def _spread(model, tokenizer, pool, n, quantile, start) -> list[Sample]:
     """`spread_pick`'s `n` of the pool, in draw order; each records its rank by score,
     the pool's size and the distance threshold."""
-    scores = [mean_nll(model, made.ids, tokenizer, start) for made in pool]
+    scores = [mean_nll(model, made.ids, tokenizer, start, closed_by_sampler(made.stop))
+              for made in pool]
     picks, tau = spread_pick(scores, candidate_distances([made.lod() for made in pool]), n,
                              quantile)
     by_score = np.argsort(scores, kind="stable")
