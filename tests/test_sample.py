@@ -662,3 +662,42 @@ def test_loss_by_kind_spreads_real_sequences_over_categories_and_drops_the_sampl
         drawn = study.drawn_ids(record, tokenizer.eos_id)
         assert drawn == (ids if record["sampling"]["stop"] == "eos" else ids[:-1])
     assert any(json.loads(p.read_text())["sampling"]["stop"] != "eos" for p in files)
+
+
+def test_eos_peak_cuts_each_sample_at_its_likeliest_stop(tiny_checkpoint, tmp_path,
+                                                         monkeypatch):
+    """The EOS-peak study cuts a drawn sample back to the boundary of highest P(EOS) (ties:
+    the earliest; at least `floor` vertices where any boundary has them): the cut file is
+    the drawn PSC's prefix of that many vertices, and the vertex counts it reads from a
+    cache's ids are the decoded shapes'."""
+    import json
+
+    from armesh.data.datamodule import decoded_records
+    from armesh.geometry.psc import PSC
+    from armesh.model.checkpoint import load_checkpoint
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments"))
+    study = experiment_script("eos_peak")
+    p, v = np.array([0.1, 0.4, 0.2, 0.4, 0.3]), np.array([1, 2, 3, 4, 5])
+    assert study.peak_vertices(p, v, 0) == 2  # the earlier of two equal peaks
+    assert study.peak_vertices(p, v, 3) == 4 and study.peak_vertices(p, v, 5) == 5
+    assert study.peak_vertices(p, v, 9) == 5  # no boundary reaches the floor: the last
+    model, tokenizer, info = load_checkpoint(tiny_checkpoint)
+    counts = study.train_vertex_counts(info.cache_dir, tokenizer)
+    assert counts.tolist() == [s.complex.n_vertices
+                               for s in decoded_records(info.cache_dir, "train")]
+    samples = tiny_checkpoint.parents[1] / "samples"
+    rows = json.loads((samples / "samples.json").read_text())
+    probes = [study.boundary_eos(model.eval(), tokenizer, json.loads(
+        (samples / f"sample_{r['sample']:03d}.ids.json").read_text())["ids"]) for r in rows]
+    cuts = [study.peak_vertices(p, v, 0) for p, v in probes]
+    study.write_cut(samples, rows, cuts, tmp_path)
+    written = json.loads((tmp_path / "samples.json").read_text())
+    assert any(r["stop"] == "eos-peak" for r in written)  # some are cut back
+    for row, n, (p, v) in zip(written, cuts, probes):
+        assert n == v[np.argmax(p)] and row["vertices"] == n
+        drawn = PSC.load(samples / f"sample_{row['sample']:03d}.psc.jsonl")
+        cut = PSC.load(tmp_path / f"sample_{row['sample']:03d}.psc.jsonl")
+        assert cut.n_vertices == n and row["drawn_vertices"] == drawn.n_vertices
+        assert np.array_equal(cut.lod().vertices, drawn.lod(n_vertices=n).vertices)
+        assert row["stop"] == ("eos-peak" if n < drawn.n_vertices else
+                               next(r for r in rows if r["sample"] == row["sample"])["stop"])
