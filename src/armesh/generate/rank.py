@@ -23,8 +23,7 @@ from armesh.eval.metrics import chamfer_matrix, sample_point_clouds
 from armesh.tokens.state import id_states
 
 __all__ = ["teacher_forced_logits", "token_nll", "mean_nll", "closed_by_sampler",
-           "candidate_distances",
-           "spread_pick", "trade_pick", "local_pick"]
+           "candidate_distances", "spread_pick", "trade_pick", "local_pick"]
 
 
 @torch.no_grad()
@@ -49,8 +48,8 @@ def mean_nll(model, ids, tokenizer, start: int, closed: bool = False) -> float:
     """Mean NLL per id of the drawn ids: ids[start:] (after BOS, category and prompt),
     less the last one if `closed`, the EOS the sampler appends to a sequence it cut at a
     token or vertex budget (see `closed_by_sampler`). Why: the model did not choose that
-    EOS, and its NLL (about 6 nats) would rank every cut candidate below one that
-    stopped. inf where nothing was drawn (a candidate cut back to its prompt ranks last)."""
+    EOS, and its NLL (about 6 nats) would count against every cut candidate. inf where
+    nothing was drawn (a candidate cut back to its prompt ranks last)."""
     if start < 1:
         raise ValueError(f"start {start}: ids[0] (BOS) has no prediction")
     end = len(ids) - 1 if closed else len(ids)
@@ -60,8 +59,8 @@ def mean_nll(model, ids, tokenizer, start: int, closed: bool = False) -> float:
 
 
 def closed_by_sampler(stop: str) -> bool:
-    """Whether a sample that stopped so ends in an EOS the sampler appended: all but
-    "eos" (the model's own stop) do, "vertices" and "budget"."""
+    """Whether a sample with this stop ends in an EOS the sampler appended: every stop
+    but "eos" (the model's own), that is "vertices" and "budget"."""
     return stop != "eos"
 
 
