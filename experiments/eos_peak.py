@@ -25,14 +25,14 @@ from sampling_settings import evaluate_on_val, read_result, table
 from armesh.data.datamodule import TokenShards
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import load_checkpoint
-from armesh.tokens.state import id_states
-
-VERTICES = 3  # the state field holding the vertex count after an id
+from armesh.tokens.state import AT_BOUNDARY, id_states
 
 
 def train_vertex_counts(cache: Path, tokenizer) -> np.ndarray:
-    """Vertices of every sequence of a cache's train split."""
-    return np.array([id_states(tokenizer, [int(t) for t in ids])[-1, VERTICES]
+    """Vertices of every sequence of a cache's train split: its split boundaries (the
+    root's included), counted as `boundary_eos` counts them."""
+    return np.array([int((id_states(tokenizer, [int(t) for t in ids])[:, 0]
+                          == AT_BOUNDARY).sum())
                      for ids in TokenShards(cache, "train", shuffle=False).samples()])
 
 

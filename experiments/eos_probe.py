@@ -25,13 +25,15 @@ from armesh.tokens.state import AT_BOUNDARY, id_states
 
 
 def boundary_eos(model, tokenizer, ids) -> tuple[np.ndarray, np.ndarray]:
-    """(P(EOS) after each boundary id, vertices there) of one sequence."""
+    """(P(EOS) after each boundary id, vertices there) of one sequence. The k-th boundary
+    (the root's first) has k + 1 vertices; they are counted, not read from the state's
+    vertex field, which is clipped to its table size."""
     ids = [int(t) for t in ids]
     states = id_states(tokenizer, ids)[:-1]
     logits = teacher_forced_logits(model, ids, tokenizer)
     p_eos = torch.softmax(logits, dim=-1)[:, tokenizer.eos_id].numpy()
     at = np.flatnonzero(states[:, 0] == AT_BOUNDARY)
-    return p_eos[at], states[at, 3]
+    return p_eos[at], np.arange(1, len(at) + 1)
 
 
 def probe(checkpoint: Path, samples: Path, vertices: int) -> dict:
