@@ -54,8 +54,12 @@ def write_cut(samples: Path, rows: list[dict], cuts: list[int], out: Path) -> No
         psc = PSC.load(samples / f"{stem}.psc.jsonl")
         if not 1 <= n <= psc.n_vertices:
             raise SystemExit(f"{stem}: cut at {n} of {psc.n_vertices} vertices")
-        PSC(psc.root, list(psc.splits[:n - 1]), psc.meta).save(out / f"{stem}.psc.jsonl")
         stop = row["stop"] if n == psc.n_vertices else "eos-peak"
+        meta = dict(psc.meta)
+        if isinstance(meta.get("sampling"), dict):
+            # the file's header must say how it ended, as samples.json does
+            meta["sampling"] = {**meta["sampling"], "stop": stop}
+        PSC(psc.root, list(psc.splits[:n - 1]), meta).save(out / f"{stem}.psc.jsonl")
         kept.append({**row, "stop": stop, "vertices": n, "drawn_vertices": psc.n_vertices})
     (out / "samples.json").write_text(json.dumps(kept, indent=1))
 

@@ -701,3 +701,4 @@ def test_eos_peak_cuts_each_sample_at_its_likeliest_stop(tiny_checkpoint, tmp_pa
         assert np.array_equal(cut.lod().vertices, drawn.lod(n_vertices=n).vertices)
         assert row["stop"] == ("eos-peak" if n < drawn.n_vertices else
                                next(r for r in rows if r["sample"] == row["sample"])["stop"])
+        assert cut.meta["sampling"]["stop"] == row["stop"]  # the header agrees
