@@ -317,6 +317,20 @@ def test_missing_or_wrong_path_stops_with_one_line(case, tmp_path, data_paths):
     assert not (tmp_path / "data" / "cache").exists()  # stopped before any preprocessing
 
 
+def test_a_wrong_path_stops_before_torch_is_imported(tmp_path):
+    """The entry point checks its paths before loading torch and Lightning (about 7 s on
+    2 cores), so a mistyped path stops at once, in a multirun too."""
+    code = ("import sys\nfrom armesh.train import main\n"
+            "sys.argv = ['armesh.train', '-m', '+experiment=thingi10k_fit', 'seed=1,2']\n"
+            "try:\n    main()\nexcept SystemExit as exc:\n"
+            "    print('torch' in sys.modules, 'lightning' in sys.modules, exc)\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
+    assert last.startswith("False False armesh.train: error: data.source.path"), (
+        proc.stdout + proc.stderr)[-2000:]
+
+
 @pytest.mark.parametrize("name", ["shapenet_pretrain", "shapenet_finetune_chair"])
 def test_cfg_job_prints_the_config_with_mandatory_values_unset(name, tmp_path):
     proc = run_train(tmp_path, f"+experiment={name}", "--cfg", "job")

@@ -14,7 +14,8 @@ from importlib.resources import files
 from pathlib import Path
 
 __all__ = ["CONF_DIR", "compose", "build_datamodule", "check_data_path", "check_pretrained",
-           "checkpoint_info", "cpu_has_native_bf16", "fit_precision_to_cpu", "train", "main"]
+           "path_problem", "checkpoint_info", "cpu_has_native_bf16", "fit_precision_to_cpu",
+           "train", "main"]
 
 CONF_DIR = str(files("armesh.conf"))
 
@@ -71,16 +72,32 @@ def _path_problem(key: str, value, what: str, example: str, kind: str) -> str | 
     return None
 
 
+def _data_path_problem(cfg) -> str | None:
+    source = cfg.data.source
+    if "path" not in source.keys():
+        return None
+    expected = DATA_PATHS.get(source.get("_target_"), OTHER_DATA_PATH)
+    return _path_problem("data.source.path", _value(source, "path"), *expected)
+
+
+def _pretrained_problem(cfg) -> str | None:
+    value = _value(cfg.module, "pretrained")
+    return None if value is None else _path_problem("module.pretrained", value, *PRETRAINED)
+
+
+def path_problem(cfg) -> str | None:
+    """The first of data.source.path and module.pretrained that is not set or does not
+    exist, as one line; None when both are usable. Imports neither torch nor Lightning,
+    so a mistyped path stops the entry point in about a second, not eight."""
+    return _data_path_problem(cfg) or _pretrained_problem(cfg)
+
+
 def check_data_path(cfg) -> None:
     """Stop with one line (DataError) when the source needs a path that is not set or
     does not exist; reads no data."""
     from armesh.data.sources import DataError
 
-    source = cfg.data.source
-    if "path" not in source.keys():
-        return
-    expected = DATA_PATHS.get(source.get("_target_"), OTHER_DATA_PATH)
-    problem = _path_problem("data.source.path", _value(source, "path"), *expected)
+    problem = _data_path_problem(cfg)
     if problem:
         raise DataError(problem)
 
@@ -90,10 +107,7 @@ def check_pretrained(cfg) -> None:
     set or does not exist; null (train from scratch) passes."""
     from armesh.model.checkpoint import CheckpointError
 
-    value = _value(cfg.module, "pretrained")
-    if value is None:
-        return
-    problem = _path_problem("module.pretrained", value, *PRETRAINED)
+    problem = _pretrained_problem(cfg)
     if problem:
         raise CheckpointError(problem)
 
@@ -254,6 +268,9 @@ def main():
 
     @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
     def _main(cfg):
+        problem = path_problem(cfg)  # before torch and Lightning load (about 7 s)
+        if problem:
+            raise SystemExit(f"armesh.train: error: {problem}")
         # imported here: `--cfg job` prints the config without loading torch
         from armesh.data.sources import DataError
         from armesh.model.checkpoint import CheckpointError
