@@ -3,12 +3,17 @@ output so that `armesh evaluate` measures them the same way:
 
     python experiments/reference_samples.py training CACHE -n 16 -o DIR     # all copies
     python experiments/reference_samples.py untrained CKPT -n 64 -o DIR     # no learning
+    python experiments/reference_samples.py generator CACHE --shapes procedural:200000:16 -o DIR
 
 `training`: the first N original (unaugmented) training shapes per category of a token
 cache, decoded from their tokens: what a model that only copies would give (copies
 near 100%). `untrained`: the checkpoint's model with freshly initialized weights
 (seed 0), sampled with the checkpoint's own settings, category blocks as at the end of
-training: what no learning gives.
+training: what no learning gives. `generator`: new shapes of the data's own generator
+(seeds in neither train, val nor the held-out set), encoded with the cache's GSlim
+penalties and tokenizer and decoded back, so they carry the model's fp16 rounding: what
+a model that had learned the data distribution exactly would give, the best that
+COV / 1-NNA / "near" can read for a draw of that size.
 """
 
 from __future__ import annotations
@@ -20,12 +25,15 @@ import torch
 
 from armesh.data.datamodule import TokenShards, cache_tokenizer
 from armesh.data.preprocess import ORIGINAL_SUFFIX, read_meta
+from armesh.eval.shapesets import load_shapes
 from armesh.generate.sampler import resolve_categories, sample_categories, settings_for
 from armesh.generate.samples import Sample
 from armesh.generate.writer import write_samples
+from armesh.geometry.gslim import GSlimSettings, encode
 from armesh.model.checkpoint import load_checkpoint
 from armesh.model.network import GPT, GPTConfig
 from armesh.tokens.decode import decode_tokens
+from armesh.tokens.layout import encode_psc
 
 
 def training_samples(cache: Path, per_category: int):
@@ -42,6 +50,26 @@ def training_samples(cache: Path, per_category: int):
     return [s for c in categories for s in taken[c]], categories
 
 
+def generator_samples(cache: Path, spec: str):
+    meta = read_meta(cache)
+    tokenizer = cache_tokenizer(cache)
+    settings = meta["settings"]
+    categories = settings["categories"]
+    gslim = GSlimSettings(penalties=tuple(settings["penalties"]))
+    shapes = [shape for shape in load_shapes(spec) if shape.category in categories]
+    if not shapes:
+        raise SystemExit(f"{spec}: no shape of the cache's categories ({', '.join(categories)})")
+    samples = []
+    for shape in shapes:
+        category = categories.index(shape.category)
+        tokens, segments = encode_psc(encode(shape.complex, gslim),
+                                      category=category if settings["conditional"] else None)
+        ids = tokenizer.encode(tokens, segments)
+        psc = decode_tokens(tokenizer.decode(ids), meta["n_categories"])
+        samples.append(Sample(list(ids), psc, "generator shape", category, tokenizer=tokenizer))
+    return samples, categories
+
+
 def untrained_samples(checkpoint: Path, n: int):
     trained, tokenizer, info = load_checkpoint(checkpoint)
     torch.manual_seed(0)
@@ -54,17 +82,24 @@ def untrained_samples(checkpoint: Path, n: int):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("kind", choices=["training", "untrained"])
-    parser.add_argument("source", type=Path, help="a token cache (training) or checkpoint")
+    parser.add_argument("kind", choices=["training", "untrained", "generator"])
+    parser.add_argument("source", type=Path,
+                        help="a token cache (training, generator) or a checkpoint (untrained)")
+    parser.add_argument("--shapes", default="procedural:200000:16",
+                        help="generator: the new shapes (what --reference takes)")
     parser.add_argument("-n", type=int, default=16, help="per category (training) or in all")
     parser.add_argument("-o", "--output", type=Path, required=True)
     args = parser.parse_args(argv)
     if args.kind == "training":
         samples, names = training_samples(args.source, args.n)
+    elif args.kind == "generator":
+        samples, names = generator_samples(args.source, args.shapes)
     else:
         samples, names = untrained_samples(args.source, args.n)
     summary = write_samples(samples, args.output, (0.1, 0.2, 0.5, 1.0), category_names=names,
-                            sampling_meta={"reference": args.kind, "source": str(args.source)})
+                            sampling_meta={"reference": args.kind, "source": str(args.source),
+                                           **({"shapes": args.shapes}
+                                              if args.kind == "generator" else {})})
     print(f"{len(summary)} {args.kind} reference samples -> {args.output}")
 
 

@@ -702,3 +702,48 @@ def test_eos_peak_cuts_each_sample_at_its_likeliest_stop(tiny_checkpoint, tmp_pa
         assert row["stop"] == ("eos-peak" if n < drawn.n_vertices else
                                next(r for r in rows if r["sample"] == row["sample"])["stop"])
         assert cut.meta["sampling"]["stop"] == row["stop"]  # the header agrees
+
+
+def test_generator_reference_is_new_shapes_in_the_models_own_format(tiny_checkpoint, tmp_path):
+    """The "generator" reference row: new procedural shapes, encoded with the cache's
+    penalties and tokenizer and decoded back. Each is its source shape up to the fp16
+    rounding of the tokens, with the ids the cache would hold for it, and `armesh
+    evaluate` reads the folder it writes."""
+    import json
+    import subprocess
+    import sys
+
+    from armesh.data.datamodule import cache_tokenizer
+    from armesh.eval.shapesets import load_shapes
+    from armesh.model.checkpoint import load_checkpoint
+    from armesh.tokens.decode import decode_tokens
+
+    study = experiment_script("reference_samples")
+    cache = Path(load_checkpoint(tiny_checkpoint)[2].cache_dir)
+    spec = "procedural:200000:2"
+    samples, names = study.generator_samples(cache, spec)
+    sources = load_shapes(spec)
+    assert len(samples) == len(sources) == 8 and names == ["chair", "table", "bench", "lamp"]
+    tokenizer = cache_tokenizer(cache)
+    for drawn, source in zip(samples, sources):
+        assert names[drawn.category] == source.category
+        assert drawn.ids[-1] == tokenizer.eos_id
+        assert drawn.ids[1] == tokenizer.category_id(drawn.category)
+        shape = drawn.psc.lod()
+        assert (shape.n_vertices, shape.n_triangles) == (source.complex.n_vertices,
+                                                         source.complex.n_triangles)
+        gap = np.linalg.norm(shape.vertices[:, None] - source.complex.vertices[None], axis=-1)
+        assert gap.min(axis=1).max() < 1e-3 and gap.min(axis=0).max() < 1e-3  # fp16 only
+        again = decode_tokens(tokenizer.decode(np.array(drawn.ids)), 4).lod()
+        assert np.array_equal(again.vertices, shape.vertices)
+    out = tmp_path / "generator"
+    study.main(["generator", str(cache), "--shapes", spec, "-o", str(out)])
+    rows = json.loads((out / "samples.json").read_text())
+    assert [r["category"] for r in rows] == [s.category for s in sources]
+    proc = subprocess.run([sys.executable, "-m", "armesh.cli.main", "evaluate", str(out),
+                           "--reference", "procedural:100000:2", "--train", str(cache),
+                           "--no-fid", "--points", "64", "-o", str(tmp_path / "eval")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    novelty = json.loads((tmp_path / "eval" / "evaluation.json").read_text())["novelty"]
+    assert novelty["training shapes"]["n_samples"] == 8
