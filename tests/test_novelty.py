@@ -91,6 +91,26 @@ def test_share_rows_pool_and_split_by_category(sets):
     assert rows[0]["n"] == 24 and sum(r["n"] for r in rows[1:]) == 24
     pooled = np.mean([r["near_pct"] * r["n"] for r in rows[1:]]) * 4 / 24
     assert pooled == pytest.approx(rows[0]["near_pct"])
+    assert "heldout_near_pct" not in rows[0]  # no held-out categories given
+
+
+def test_share_rows_give_each_category_the_held_out_shapes_own_shares(sets):
+    """Per category, the held-out shapes' own near / copies shares under the pooled
+    thresholds; pooled, the median and 10th percentile split them 50 / 10 (of 24)."""
+    nov = novelty(sets["new"], sets["heldout"], sets["train"])
+    held = [s.category for s in procedural(6, 1000)]
+    rows = share_rows(nov, [s.category for s in procedural(6, 2000)], held)
+    assert rows[0]["heldout_near_pct"] == 50.0
+    assert rows[0]["heldout_copies_pct"] == pytest.approx(100 * 3 / 24)  # p10: past the 3rd
+    h = nov.heldout_distance
+    for row in rows[1:]:
+        mine = h[np.asarray(held) == row["group"]]
+        assert row["heldout_near_pct"] == pytest.approx(100 * np.mean(mine < nov.near_threshold))
+        assert row["heldout_copies_pct"] == pytest.approx(
+            100 * np.mean(mine < nov.copy_threshold))
+    assert sum(r["heldout_near_pct"] * 6 for r in rows[1:]) == pytest.approx(50.0 * 24)
+    only = share_rows(nov, ["chair"] * 23 + ["sofa"], held)
+    assert only[-1]["group"] == "sofa" and only[-1]["heldout_near_pct"] is None
 
 
 def test_histogram_is_a_picture(sets):

@@ -158,17 +158,40 @@ def sample_category(psc) -> str | None:
     return (psc.meta.get("sampling") or {}).get("category")
 
 
-def share_rows(nov: Novelty, categories) -> list[dict]:
-    """Near / copies shares pooled and per sample category (thresholds always pooled)."""
+def _below(distances, threshold) -> float | None:
+    return float((distances < threshold).mean() * 100) if len(distances) else None
+
+
+def share_rows(nov: Novelty, categories, heldout_categories=None) -> list[dict]:
+    """Near / copies shares pooled and per sample category (thresholds always pooled).
+    With `heldout_categories`, each row also has the same shares for the held-out shapes
+    of its group (None where it has none): what a model drawing exactly the data's
+    distribution would score there. Pooled, they are about 50% and 10% by construction;
+    per category they can be far from it, because one pooled threshold serves
+    categories whose new shapes lie at different distances from the training set."""
     categories = np.asarray([c or "-" for c in categories], dtype=object)
     groups = [("all", np.ones(len(categories), bool))]
     if len(set(categories)) > 1:
         groups += [(c, categories == c) for c in sorted(set(categories))]
-    d = nov.sample_distance
-    return [{"group": name, "n": int(keep.sum()),
-             "near_pct": float((d[keep] < nov.near_threshold).mean() * 100),
-             "copies_pct": float((d[keep] < nov.copy_threshold).mean() * 100),
-             "median_x1e3": float(np.median(d[keep]) * 1e3)} for name, keep in groups]
+    held = None if heldout_categories is None else np.asarray(
+        [c or "-" for c in heldout_categories], dtype=object)
+    d, h = nov.sample_distance, nov.heldout_distance
+    rows = []
+    for name, keep in groups:
+        row = {"group": name, "n": int(keep.sum()),
+               "near_pct": _below(d[keep], nov.near_threshold),
+               "copies_pct": _below(d[keep], nov.copy_threshold),
+               "median_x1e3": float(np.median(d[keep]) * 1e3)}
+        if held is not None:
+            mine = h if name == "all" else h[held == name]
+            row.update(heldout_near_pct=_below(mine, nov.near_threshold),
+                       heldout_copies_pct=_below(mine, nov.copy_threshold))
+        rows.append(row)
+    return rows
+
+
+def _pct(value) -> str:
+    return "-" if value is None else f"{value:.1f}"
 
 
 def novelty_section(pscs, references, train_spec, out, *, points: int = 2048,
@@ -206,17 +229,22 @@ def novelty_section(pscs, references, train_spec, out, *, points: int = 2048,
     lines = ["## Novelty (full samples, Chamfer to the nearest training shape)", "",
              f"Held-out baseline: the {len(references)} references. A sample is near the data "
              "below the held-out median distance to the training set, a copy below its 10th "
-             "percentile (thresholds pooled over all categories).", "",
-             "| against | samples | near % | copies % | median x1e3 | held-out median x1e3 "
-             "| held-out p10 x1e3 |", "|---|---|---|---|---|---|---|"]
+             "percentile (thresholds pooled over all categories). Held-out near / copies: "
+             "the same shares for the held-out shapes of the row's category, what a model "
+             "that draws exactly the data's distribution would score in that row.", "",
+             "| against | samples | near % | copies % | median x1e3 | held-out near % "
+             "| held-out copies % | held-out median x1e3 | held-out p10 x1e3 |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    heldout_categories = [r.category for r in references]
     result = {}
     for name, (shapes, nov) in sets.items():
-        rows = share_rows(nov, categories)
+        rows = share_rows(nov, categories, heldout_categories)
         for row in rows:
             lines.append(f"| {name} ({len(shapes)}), {row['group']} | {row['n']} | "
                          f"{row['near_pct']:.1f} | {row['copies_pct']:.1f} | "
-                         f"{row['median_x1e3']:.2f} | {nov.near_threshold * 1e3:.2f} | "
-                         f"{nov.copy_threshold * 1e3:.2f} |")
+                         f"{row['median_x1e3']:.2f} | {_pct(row['heldout_near_pct'])} | "
+                         f"{_pct(row['heldout_copies_pct'])} | "
+                         f"{nov.near_threshold * 1e3:.2f} | {nov.copy_threshold * 1e3:.2f} |")
         result[name] = {**nov.summary(), "rows": rows, "per_sample": [
             {"distance": float(d), "nearest": shapes[j].name}
             for d, j in zip(nov.sample_distance, nov.sample_nearest)]}
