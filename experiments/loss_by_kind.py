@@ -1,7 +1,8 @@
 """Where a PSC model's loss goes: teacher-forced NLL per token kind, on train and val
 sequences of its cache and on the model's own samples.
 
-    python experiments/loss_by_kind.py CKPT --samples RUN/samples [-n 128] [-o out.md]
+    python experiments/loss_by_kind.py CKPT --samples RUN/samples [-n 128] [-o OUT.md]
+        [--by-category]
 
 Each BPE id is charged to the kind of its first base token (tokens.layout): vsid bytes,
 fp16 high / low bytes (x, y, z high bytes come first in an offset), vertex / triangle /
@@ -75,14 +76,18 @@ def wrong_category(ids, tokenizer, n_categories):
     return ids
 
 
-def summarize(model, tokenizer, sequences) -> dict:
+def sequence_stats(model, tokenizer, ids) -> tuple:
+    """(NLL of each predicted id, the kind charged to it, the sequence's vertices)."""
+    ids = [int(t) for t in ids]
+    kinds, n_vertices = id_kinds(ids, tokenizer)
+    return token_nll(model, ids, tokenizer), kinds[1:], n_vertices
+
+
+def combine(stats) -> dict:
+    """The summary of some sequences' `sequence_stats`."""
     totals = {k: [0.0, 0] for k in KINDS}
     per_token, per_vertex, ids_per_vertex = [], [], []
-    for ids in sequences:
-        ids = [int(t) for t in ids]
-        nll = token_nll(model, ids, tokenizer)
-        kinds, n_vertices = id_kinds(ids, tokenizer)
-        kinds = kinds[1:]
+    for nll, kinds, n_vertices in stats:
         for value, kind in zip(nll, kinds):
             if kind in totals:
                 totals[kind][0] += float(value)
@@ -97,13 +102,35 @@ def summarize(model, tokenizer, sequences) -> dict:
                         for k, (s, n) in totals.items()}}
 
 
-def spread_over_categories(cache_dir, split: str, n: int, n_categories: int) -> list:
-    """n sequences of a split, an equal share of each category (shards are written
-    category by category, so the split's head would be its first category only)."""
+def summarize(model, tokenizer, sequences) -> dict:
+    return combine([sequence_stats(model, tokenizer, ids) for ids in sequences])
+
+
+def summaries(model, tokenizer, name: str, sequences, categories, by_category: bool) -> dict:
+    """{name: pooled summary} and, `by_category`, {"name, CATEGORY": its summary}; each
+    sequence is scored once."""
+    stats = [sequence_stats(model, tokenizer, ids) for ids in sequences]
+    out = {name: combine(stats)}
+    if by_category:
+        for category in dict.fromkeys(categories):
+            out[f"{name}, {category}"] = combine(
+                [s for s, c in zip(stats, categories) if c == category])
+    return out
+
+
+def per_category(cache_dir, split: str, n: int, n_categories: int) -> dict:
+    """Category -> its share of n sequences of a split (an equal share each)."""
     records = TokenShards(cache_dir, split, shuffle=False).samples(with_info=True)
     groups = first_per_category(records, max(1, n // max(n_categories, 1)),
                                 lambda record: record[1]["category"])
-    return [ids for group in groups.values() for ids, _ in group]
+    return {category: [ids for ids, _ in group] for category, group in groups.items()}
+
+
+def spread_over_categories(cache_dir, split: str, n: int, n_categories: int) -> list:
+    """n sequences of a split, an equal share of each category (shards are written
+    category by category, so the split's head would be its first category only)."""
+    groups = per_category(cache_dir, split, n, n_categories)
+    return [ids for group in groups.values() for ids in group]
 
 
 def drawn_ids(record: dict, eos_id: int) -> list:
@@ -122,22 +149,29 @@ def main(argv=None):
     parser.add_argument("-n", type=int, default=128,
                         help="sequences per split, spread evenly over the categories")
     parser.add_argument("-o", "--output", type=Path)
+    parser.add_argument("--by-category", action="store_true",
+                        help="also a row per category of each set of sequences")
     args = parser.parse_args(argv)
     model, tokenizer, info = load_checkpoint(args.checkpoint)
     if not info.is_psc:
         raise SystemExit("loss_by_kind reads PSC models only")
     result = {}
     for split in ("train", "val"):
-        seqs = spread_over_categories(info.cache_dir, split, args.n, info.n_categories)
-        result[split] = summarize(model, tokenizer, seqs)
+        groups = per_category(info.cache_dir, split, args.n, info.n_categories)
+        seqs = [ids for group in groups.values() for ids in group]
+        categories = [c for c, group in groups.items() for _ in group]
+        result.update(summaries(model, tokenizer, split, seqs, categories, args.by_category))
         if split == "val" and info.n_categories > 1:  # does the category token matter?
             result["val, wrong category"] = summarize(
                 model, tokenizer, [wrong_category(ids, tokenizer, info.n_categories)
                                    for ids in seqs])
     if args.samples:
-        seqs = [drawn_ids(json.loads(p.read_text()), tokenizer.eos_id)
-                for p in sorted(args.samples.glob("sample_*.ids.json"))[:args.n]]
-        result["own samples"] = summarize(model, tokenizer, seqs)
+        records = [json.loads(p.read_text())
+                   for p in sorted(args.samples.glob("sample_*.ids.json"))[:args.n]]
+        seqs = [drawn_ids(record, tokenizer.eos_id) for record in records]
+        categories = [record.get("sampling", {}).get("category") for record in records]
+        result.update(summaries(model, tokenizer, "own samples", seqs, categories,
+                                args.by_category))
     lines = ["| sequences | n | NLL/token | NLL/vertex | ids/vertex | " + " | ".join(KINDS) + " |",
              "|" + "---|" * (5 + len(KINDS))]
     for name, r in result.items():

@@ -664,6 +664,30 @@ def test_loss_by_kind_spreads_real_sequences_over_categories_and_drops_the_sampl
     assert any(json.loads(p.read_text())["sampling"]["stop"] != "eos" for p in files)
 
 
+def test_loss_by_kind_rows_per_category_pool_back_to_the_split(tiny_checkpoint):
+    """`--by-category` adds a row per category; each is its sequences' own summary, and
+    together they hold the pooled row's sequences and per-kind totals."""
+    from armesh.model.checkpoint import load_checkpoint
+    study = experiment_script("loss_by_kind")
+    model, tokenizer, info = load_checkpoint(tiny_checkpoint)
+    model.eval()
+    groups = study.per_category(info.cache_dir, "train", 4, info.n_categories)
+    seqs = [ids for group in groups.values() for ids in group]
+    categories = [c for c, group in groups.items() for _ in group]
+    rows = study.summaries(model, tokenizer, "train", seqs, categories, by_category=True)
+    assert list(rows) == ["train"] + [f"train, {c}" for c in groups]
+    for category, group in groups.items():
+        alone = study.summarize(model, tokenizer, group)
+        assert rows[f"train, {category}"]["nll_per_vertex"] == pytest.approx(
+            alone["nll_per_vertex"])
+    for kind in study.KINDS:
+        parts = [rows[f"train, {c}"]["by_kind"][kind] for c in groups]
+        assert sum(p["tokens"] for p in parts) == rows["train"]["by_kind"][kind]["tokens"]
+        assert sum(p["share_of_loss"] for p in parts) == pytest.approx(
+            rows["train"]["by_kind"][kind]["share_of_loss"])
+    assert list(study.summaries(model, tokenizer, "val", seqs, categories, False)) == ["val"]
+
+
 def test_eos_peak_cuts_each_sample_at_its_likeliest_stop(tiny_checkpoint, tmp_path,
                                                          monkeypatch):
     """The EOS-peak study cuts a drawn sample back to the boundary of highest P(EOS) (ties:
