@@ -10,10 +10,10 @@ cache, decoded from their tokens: what a model that only copies would give (copi
 near 100%). `untrained`: the checkpoint's model with freshly initialized weights
 (seed 0), sampled with the checkpoint's own settings, category blocks as at the end of
 training: what no learning gives. `generator`: new shapes of the data's own generator
-(seeds in neither train, val nor the held-out set), encoded with the cache's GSlim
-penalties and tokenizer and decoded back, so they carry the model's fp16 rounding: what
-a model that had learned the data distribution exactly would give, the best that
-COV / 1-NNA / "near" can read for a draw of that size.
+(`--shapes`: pick seeds in neither train, val nor the held-out set), encoded with the
+cache's GSlim penalties and tokenizer and decoded back, so they carry the model's fp16
+rounding: what a model that had learned the data distribution exactly would give, the
+best that COV / 1-NNA / "near" can read for a draw of that size.
 """
 
 from __future__ import annotations
