@@ -154,3 +154,30 @@ def test_cache_bound_rules_out_no_sequence_and_originals_are_named(tmp_path):
     assert [r.name for r in balanced] == [next(o.name for o in originals if o.category == c)
                                           for c in [r.category for r in balanced]]
     assert len(decoded_records(out, "train", per_category=4)) == 16  # 6 sequences each
+
+
+def test_procedural_counts_can_differ_per_category(tmp_path, monkeypatch):
+    """`data.source.n_per_category` takes one count per category from the command line
+    (more of the category a model learns worst); the mapping is part of the cache key and
+    must name every category."""
+    from collections import Counter
+
+    from omegaconf import open_dict
+
+    from armesh.train import build_datamodule, compose
+
+    monkeypatch.chdir(tmp_path)
+    counts = "{chair:1,table:2,bench:0,lamp:3}"
+    cfg = compose(["+experiment=demo", f"data.source.n_per_category={counts}"])
+    module = build_datamodule(cfg)
+    shapes = list(module.shapes())
+    assert Counter(s.category for s in shapes) == {"chair": 1, "table": 2, "lamp": 3}
+    assert [s.name for s in shapes if s.category == "lamp"] == [
+        "lamp_00000", "lamp_00001", "lamp_00002"]
+    plain = build_datamodule(compose(["+experiment=demo", "data.source.n_per_category=2"]))
+    assert module.settings.key() != plain.settings.key()
+    with open_dict(cfg):
+        cfg.data.source.n_per_category = {"chair": 1, "table": 1, "bench": 1}
+    with pytest.raises(DataError, match="a count for each of chair, table, bench, lamp; "
+                                        "missing lamp"):
+        list(build_datamodule(cfg).shapes())

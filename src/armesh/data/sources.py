@@ -51,8 +51,26 @@ def _normalized(sc: SimplicialComplex) -> SimplicialComplex:
     return SimplicialComplex(normalize_unit_cube(sc.vertices)[0], sc.edges, sc.triangles)
 
 
-def procedural(n_per_category: int = 100, seed: int = 0, categories=None):
-    """The embedded default: procedural furniture (chair, table, bench, lamp)."""
+def _counts(n_per_category, wanted) -> dict:
+    """Category -> how many shapes: one count for all, or one per category (a mapping
+    that names every wanted category, e.g. {chair: 1000, table: 1000, bench: 1000,
+    lamp: 2000}, to give the category a model learns worst more of the data)."""
+    if not hasattr(n_per_category, "keys"):
+        return {category: int(n_per_category) for category in wanted}
+    missing = [c for c in wanted if c not in n_per_category.keys()]
+    extra = [c for c in n_per_category.keys() if c not in wanted]
+    if missing or extra:
+        raise DataError("data.source.n_per_category: a mapping must give a count for each of "
+                        f"{', '.join(wanted)}" + (f"; missing {', '.join(missing)}" if missing
+                                                  else "")
+                        + (f"; not wanted {', '.join(map(str, extra))}" if extra else ""))
+    return {category: int(n_per_category[category]) for category in wanted}
+
+
+def procedural(n_per_category=100, seed: int = 0, categories=None):
+    """The embedded default: procedural furniture (chair, table, bench, lamp).
+    `n_per_category`: shapes per category, seeds seed, seed + 1, ...; one count for all
+    or a mapping category -> count."""
     from armesh.data import procedural as gen
 
     wanted = tuple(categories or gen.CATEGORIES)
@@ -60,8 +78,8 @@ def procedural(n_per_category: int = 100, seed: int = 0, categories=None):
         if category not in gen.CATEGORIES:
             raise DataError(f"data.categories: unknown procedural category {category!r} "
                             f"(known: {', '.join(gen.CATEGORIES)})")
-    for category in wanted:
-        for k in range(n_per_category):
+    for category, n in _counts(n_per_category, wanted).items():
+        for k in range(n):
             yield Shape(f"{category}_{seed + k:05d}", category, gen.generate(category, seed + k))
 
 
