@@ -119,18 +119,12 @@ def summaries(model, tokenizer, name: str, sequences, categories, by_category: b
 
 
 def per_category(cache_dir, split: str, n: int, n_categories: int) -> dict:
-    """Category -> its share of n sequences of a split (an equal share each)."""
+    """Category -> its share of n sequences of a split (an equal share each: shards are
+    written category by category, so the split's head would be its first category only)."""
     records = TokenShards(cache_dir, split, shuffle=False).samples(with_info=True)
     groups = first_per_category(records, max(1, n // max(n_categories, 1)),
                                 lambda record: record[1]["category"])
     return {category: [ids for ids, _ in group] for category, group in groups.items()}
-
-
-def spread_over_categories(cache_dir, split: str, n: int, n_categories: int) -> list:
-    """n sequences of a split, an equal share of each category (shards are written
-    category by category, so the split's head would be its first category only)."""
-    groups = per_category(cache_dir, split, n, n_categories)
-    return [ids for group in groups.values() for ids in group]
 
 
 def drawn_ids(record: dict, eos_id: int) -> list:

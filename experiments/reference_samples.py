@@ -96,10 +96,11 @@ def main(argv=None):
         samples, names = generator_samples(args.source, args.shapes)
     else:
         samples, names = untrained_samples(args.source, args.n)
+    meta = {"reference": args.kind, "source": str(args.source)}
+    if args.kind == "generator":
+        meta["shapes"] = args.shapes
     summary = write_samples(samples, args.output, (0.1, 0.2, 0.5, 1.0), category_names=names,
-                            sampling_meta={"reference": args.kind, "source": str(args.source),
-                                           **({"shapes": args.shapes}
-                                              if args.kind == "generator" else {})})
+                            sampling_meta=meta)
     print(f"{len(summary)} {args.kind} reference samples -> {args.output}")
 
 

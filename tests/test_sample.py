@@ -649,7 +649,8 @@ def test_loss_by_kind_spreads_real_sequences_over_categories_and_drops_the_sampl
     records = list(TokenShards(info.cache_dir, "train", shuffle=False).samples(with_info=True))
     present = {meta["category"] for _, meta in records}
     assert records[0][1]["category"] == records[1][1]["category"]  # the head is one category
-    picked = study.spread_over_categories(info.cache_dir, "train", 4, info.n_categories)
+    picked = [ids for group in study.per_category(info.cache_dir, "train", 4,
+                                                  info.n_categories).values() for ids in group]
     first = tokenizer.category_id(0)
     assert len(picked) == len(present) > 1
     assert len({int(ids[1]) - first for ids in picked}) == len(present)

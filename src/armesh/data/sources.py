@@ -60,10 +60,10 @@ def _counts(n_per_category, wanted) -> dict:
     missing = [c for c in wanted if c not in n_per_category.keys()]
     extra = [c for c in n_per_category.keys() if c not in wanted]
     if missing or extra:
+        problems = ([f"missing {', '.join(missing)}"] if missing else []) + \
+            ([f"not wanted {', '.join(map(str, extra))}"] if extra else [])
         raise DataError("data.source.n_per_category: a mapping must give a count for each of "
-                        f"{', '.join(wanted)}" + (f"; missing {', '.join(missing)}" if missing
-                                                  else "")
-                        + (f"; not wanted {', '.join(map(str, extra))}" if extra else ""))
+                        f"{', '.join(wanted)}; {'; '.join(problems)}")
     return {category: int(n_per_category[category]) for category in wanted}
 
 
