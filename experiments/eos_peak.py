@@ -20,19 +20,18 @@ from pathlib import Path
 
 import numpy as np
 from eos_probe import boundary_eos
+from loss_by_kind import id_kinds
 from sampling_settings import evaluate_on_val, read_result, table
 
 from armesh.data.datamodule import TokenShards
 from armesh.geometry.psc import PSC
 from armesh.model.checkpoint import load_checkpoint
-from armesh.tokens.state import AT_BOUNDARY, id_states
 
 
 def train_vertex_counts(cache: Path, tokenizer) -> np.ndarray:
-    """Vertices of every sequence of a cache's train split: its split boundaries (the
-    root's included), counted as `boundary_eos` counts them."""
-    return np.array([int((id_states(tokenizer, [int(t) for t in ids])[:, 0]
-                          == AT_BOUNDARY).sum())
+    """Vertices of every sequence of a cache's train split, counted from its vsid bytes
+    (`loss_by_kind.id_kinds`: no replay of the grammar state)."""
+    return np.array([id_kinds([int(t) for t in ids], tokenizer)[1]
                      for ids in TokenShards(cache, "train", shuffle=False).samples()])
 
 
