@@ -209,6 +209,20 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     assert code != 0 and "none.ckpt" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("command", [["generate", "none.ckpt", "-n", "1", "-o", "out"],
+                                     ["refine", "coarse.obj", "none.ckpt", "-o", "out"]])
+def test_a_missing_checkpoint_stops_before_torch_is_imported(tmp_path, command):
+    """A mistyped checkpoint path is reported without the 2 s of loading torch."""
+    (tmp_path / "coarse.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    code = ("import sys\nfrom armesh.cli.main import main\n"
+            f"status = main({command!r})\n"
+            "print(status, 'torch' in sys.modules)\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.stdout.split() == ["2", "False"], proc.stdout + proc.stderr
+    assert "none.ckpt: no such checkpoint" in proc.stderr
+
+
 def test_generate_rerank_records_each_candidate_score(tmp_path, tiny_checkpoint):
     samples = tmp_path / "samples"
     code, out, err = run_cli("generate", tiny_checkpoint, "-n", "2", "--category", "table",

@@ -11,6 +11,16 @@ class CLIError(ValueError):
     """A problem with the user's input, reported in one line without a traceback."""
 
 
+def existing_file(path, what: str):
+    """`path` if it is a file, else the one-line error: checked before a command imports
+    torch (about 2 s on 2 cores), so a mistyped path stops at once."""
+    from pathlib import Path
+
+    if not Path(path).is_file():
+        raise CLIError(f"{path}: no such {what}")
+    return path
+
+
 def add_mesh_options(p) -> None:
     p.add_argument("--no-normalize", action="store_true",
                    help="keep the file's coordinates (default: fit into [-0.5, 0.5]^3)")

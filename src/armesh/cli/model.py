@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from armesh.cli.common import CLIError, add_sampling_options
+from armesh.cli.common import CLIError, add_sampling_options, existing_file
 from armesh.cli.common import ratios as parse_ratios
 
 
@@ -50,6 +50,7 @@ def sample_settings(args, info, **overrides):
 
 
 def cmd_generate(args):
+    existing_file(args.checkpoint, "checkpoint")
     from tqdm import tqdm
 
     from armesh.generate.sampler import resolve_categories, sample_categories
