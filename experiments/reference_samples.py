@@ -36,8 +36,20 @@ from armesh.tokens.decode import decode_tokens
 from armesh.tokens.layout import encode_psc
 
 
-def training_samples(cache: Path, per_category: int):
+def psc_cache_meta(cache: Path) -> dict:
+    """The metadata of a finished cache of PSC tokens, the only kind these references
+    decode; anything else stops with one line naming the folder."""
     meta = read_meta(cache)
+    if meta.get("status") != "complete":
+        raise SystemExit(f"{cache}: not a finished token cache (no complete meta.json)")
+    if meta.get("tokenizer", "psc") != "psc":
+        raise SystemExit(f"{cache}: a {meta['tokenizer']} cache; reference samples are "
+                         "decoded as PSC splits, so they need a psc cache")
+    return meta
+
+
+def training_samples(cache: Path, per_category: int):
+    meta = psc_cache_meta(cache)
     tokenizer = cache_tokenizer(cache)
     categories = meta["settings"]["categories"]
     taken = {c: [] for c in categories}
@@ -51,7 +63,7 @@ def training_samples(cache: Path, per_category: int):
 
 
 def generator_samples(cache: Path, spec: str):
-    meta = read_meta(cache)
+    meta = psc_cache_meta(cache)
     tokenizer = cache_tokenizer(cache)
     settings = meta["settings"]
     categories = settings["categories"]

@@ -772,3 +772,19 @@ def test_generator_reference_is_new_shapes_in_the_models_own_format(tiny_checkpo
     assert proc.returncode == 0, proc.stderr[-2000:]
     novelty = json.loads((tmp_path / "eval" / "evaluation.json").read_text())["novelty"]
     assert novelty["training shapes"]["n_samples"] == 8
+
+
+def test_reference_samples_need_a_finished_psc_cache(tmp_path):
+    """A folder that is not a cache, or a face-order cache, stops with one line naming it
+    (the references decode PSC splits)."""
+    import json
+
+    study = experiment_script("reference_samples")
+    with pytest.raises(SystemExit, match="not a finished token cache"):
+        study.main(["generator", str(tmp_path), "-o", str(tmp_path / "out")])
+    (tmp_path / "meta.json").write_text(json.dumps({"status": "complete",
+                                                    "tokenizer": "face_order"}))
+    for kind in ("generator", "training"):
+        with pytest.raises(SystemExit, match="a face_order cache; .* need a psc cache"):
+            study.main([kind, str(tmp_path), "-o", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
