@@ -24,16 +24,15 @@ from pathlib import Path
 import torch
 
 from armesh.data.datamodule import TokenShards, cache_tokenizer
-from armesh.data.preprocess import ORIGINAL_SUFFIX, read_meta
+from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, read_meta,
+                                    shape_encoder)
 from armesh.eval.shapesets import load_shapes
 from armesh.generate.sampler import resolve_categories, sample_categories, settings_for
 from armesh.generate.samples import Sample
 from armesh.generate.writer import write_samples
-from armesh.geometry.gslim import GSlimSettings, encode
 from armesh.model.checkpoint import load_checkpoint
 from armesh.model.network import GPT, GPTConfig
 from armesh.tokens.decode import decode_tokens
-from armesh.tokens.layout import encode_psc
 
 
 def psc_cache_meta(cache: Path) -> dict:
@@ -65,21 +64,20 @@ def training_samples(cache: Path, per_category: int):
 def generator_samples(cache: Path, spec: str):
     meta = psc_cache_meta(cache)
     tokenizer = cache_tokenizer(cache)
-    settings = meta["settings"]
-    categories = settings["categories"]
-    gslim = GSlimSettings(penalties=tuple(settings["penalties"]))
-    shapes = [shape for shape in load_shapes(spec) if shape.category in categories]
+    settings = PreprocessSettings(**meta["settings"])
+    encode_shape = shape_encoder(settings)  # as the cache's own shapes were encoded
+    shapes = [shape for shape in load_shapes(spec) if shape.category in settings.categories]
     if not shapes:
-        raise SystemExit(f"{spec}: no shape of the cache's categories ({', '.join(categories)})")
+        raise SystemExit(f"{spec}: no shape of the cache's categories "
+                         f"({', '.join(settings.categories)})")
     samples = []
     for shape in shapes:
-        category = categories.index(shape.category)
-        tokens, segments = encode_psc(encode(shape.complex, gslim),
-                                      category=category if settings["conditional"] else None)
-        ids = tokenizer.encode(tokens, segments)
+        category = settings.categories.index(shape.category)
+        ids = tokenizer.encode(*encode_shape(shape.complex,
+                                             category if settings.conditional else None))
         psc = decode_tokens(tokenizer.decode(ids), meta["n_categories"])
         samples.append(Sample(list(ids), psc, "generator shape", category, tokenizer=tokenizer))
-    return samples, categories
+    return samples, settings.categories
 
 
 def untrained_samples(checkpoint: Path, n: int):

@@ -33,7 +33,7 @@ from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
-           "verify_shards", "ShardError", "code_version", "code_files"]
+           "shape_encoder", "verify_shards", "ShardError", "code_version", "code_files"]
 
 UNIT_SIZE = 16  # shapes per stage-1 work unit
 
@@ -126,18 +126,28 @@ def _is_val(name: str, fraction: float) -> bool:
 
 
 # ----------------------------------------------------------------- stage 1
+def shape_encoder(settings: PreprocessSettings):
+    """`encode(complex, category_index or None) -> (base tokens, BPE segments)`: one shape
+    as the cache's stage 1 encodes it (GSlim with the cache's penalties, then the PSC
+    layout; or the face tokenizer, whose one segment no BPE merges). Reused by whatever
+    must put new shapes in a cache's own format."""
+    if settings.tokenizer == "psc":
+        from armesh.geometry.gslim import GSlimSettings, encode
+        from armesh.tokens.layout import encode_psc
+
+        gslim = GSlimSettings(penalties=tuple(settings.penalties))
+        return lambda sc, category: encode_psc(encode(sc, gslim), category=category)
+    from armesh.tokens.tokenizers import face_tokenizer
+
+    faces = face_tokenizer(settings.tokenizer, _n_categories(settings))
+    no_segments = np.zeros((0, 2), dtype=np.int64)
+    return lambda sc, category: (faces.encode(sc, category=category), no_segments)
+
+
 def _encode_unit(job):
     """Worker: base tokens of every copy of every shape in one unit."""
-    from armesh.geometry.gslim import GSlimSettings, encode
-    from armesh.tokens.layout import encode_psc
-
     unit, shapes, settings = job
-    gslim = GSlimSettings(penalties=tuple(settings.penalties))
-    faces = None
-    if settings.tokenizer != "psc":
-        from armesh.tokens.tokenizers import face_tokenizer
-
-        faces = face_tokenizer(settings.tokenizer, _n_categories(settings))
+    encode_shape = shape_encoder(settings)
     tokens, bounds, names, categories, splits = [], [], [], [], []
     for name, category, sc in shapes:
         split = "val" if _is_val(name, settings.val_fraction) else "train"
@@ -147,11 +157,7 @@ def _encode_unit(job):
             copies += [augment(sc, rng) for _ in range(settings.n_augment)]
         cat = settings.categories.index(category) if settings.conditional else None
         for k, copy in enumerate(copies):
-            if faces is None:
-                seq, segments = encode_psc(encode(copy, gslim), category=cat)
-            else:  # one segment: face tokens are not merged by a BPE
-                seq = faces.encode(copy, category=cat)
-                segments = np.zeros((0, 2), dtype=np.int64)
+            seq, segments = encode_shape(copy, cat)
             tokens.append(seq)
             bounds.append(np.asarray(segments, dtype=np.int64))
             names.append(f"{name}{COPY_SEPARATOR}{k}")
