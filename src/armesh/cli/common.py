@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 EXIT_BAD_INPUT = 2
 
@@ -14,8 +15,6 @@ class CLIError(ValueError):
 def existing_file(path, what: str):
     """`path` if it is a file, else the one-line error: checked before a command imports
     torch (about 2 s on 2 cores), so a mistyped path stops at once."""
-    from pathlib import Path
-
     if not Path(path).is_file():
         raise CLIError(f"{path}: no such {what}")
     return path
