@@ -12,12 +12,11 @@ class CLIError(ValueError):
     """A problem with the user's input, reported in one line without a traceback."""
 
 
-def existing_file(path, what: str):
-    """`path` if it is a file, else the one-line error: checked before a command imports
+def existing_file(path, what: str) -> None:
+    """The one-line error unless `path` is a file: checked before a command imports
     torch (about 2 s on 2 cores), so a mistyped path stops at once."""
     if not Path(path).is_file():
         raise CLIError(f"{path}: no such {what}")
-    return path
 
 
 def add_mesh_options(p) -> None:

@@ -59,9 +59,9 @@ def _counts(n_per_category, wanted) -> dict:
         return {category: int(n_per_category) for category in wanted}
     missing = [c for c in wanted if c not in n_per_category.keys()]
     extra = [c for c in n_per_category.keys() if c not in wanted]
-    if missing or extra:
-        problems = ([f"missing {', '.join(missing)}"] if missing else []) + \
-            ([f"not wanted {', '.join(map(str, extra))}"] if extra else [])
+    problems = [f"{label} {', '.join(map(str, names))}"
+                for label, names in (("missing", missing), ("not wanted", extra)) if names]
+    if problems:
         raise DataError("data.source.n_per_category: a mapping must give a count for each of "
                         f"{', '.join(wanted)}; {'; '.join(problems)}")
     return {category: int(n_per_category[category]) for category in wanted}
