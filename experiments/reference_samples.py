@@ -4,6 +4,7 @@ output so that `armesh evaluate` measures them the same way:
     python experiments/reference_samples.py training CACHE -n 16 -o DIR     # all copies
     python experiments/reference_samples.py untrained CKPT -n 64 -o DIR     # no learning
     python experiments/reference_samples.py generator CACHE --shapes procedural:200000:16 -o DIR
+    python experiments/reference_samples.py generator CACHE --augment-scale 0.75 1.25 -o DIR
 
 `training`: the first N original (unaugmented) training shapes per category of a token
 cache, decoded from their tokens: what a model that only copies would give (copies
@@ -13,7 +14,10 @@ training: what no learning gives. `generator`: new shapes of the data's own gene
 (`--shapes`: pick seeds in neither train, val nor the held-out set), encoded with the
 cache's GSlim penalties and tokenizer and decoded back, so they carry the model's fp16
 rounding: what a model that had learned the data distribution exactly would give, the
-best that COV / 1-NNA / "near" can read for a draw of that size.
+best that COV / 1-NNA / "near" can read for a draw of that size. With `--augment-scale LO
+HI`, each new shape is first made an augmented copy as the cache makes them (per-axis
+scale in [LO, HI], back to the unit cube, the small shift; numpy seed 0): what a model
+that had learned only the augmented copies would give.
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from armesh.data.datamodule import TokenShards, cache_tokenizer
-from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, read_meta,
+from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, augment, read_meta,
                                     shape_encoder)
 from armesh.eval.shapesets import load_shapes
 from armesh.generate.sampler import resolve_categories, sample_categories, settings_for
@@ -61,7 +66,7 @@ def training_samples(cache: Path, per_category: int):
     return [s for c in categories for s in taken[c]], categories
 
 
-def generator_samples(cache: Path, spec: str):
+def generator_samples(cache: Path, spec: str, augment_scale=None):
     meta = psc_cache_meta(cache)
     tokenizer = cache_tokenizer(cache)
     settings = PreprocessSettings(**meta["settings"])
@@ -70,11 +75,14 @@ def generator_samples(cache: Path, spec: str):
     if not shapes:
         raise SystemExit(f"{spec}: no shape of the cache's categories "
                          f"({', '.join(settings.categories)})")
+    rng = np.random.default_rng(0)
     samples = []
     for shape in shapes:
         category = settings.categories.index(shape.category)
-        ids = tokenizer.encode(*encode_shape(shape.complex,
-                                             category if settings.conditional else None))
+        complex_ = shape.complex
+        if augment_scale is not None:
+            complex_ = augment(complex_, rng, augment_scale)
+        ids = tokenizer.encode(*encode_shape(complex_, category if settings.conditional else None))
         psc = decode_tokens(tokenizer.decode(ids), meta["n_categories"])
         samples.append(Sample(list(ids), psc, "generator shape", category, tokenizer=tokenizer))
     return samples, settings.categories
@@ -97,18 +105,22 @@ def main(argv=None):
                         help="a token cache (training, generator) or a checkpoint (untrained)")
     parser.add_argument("--shapes", default="procedural:200000:16",
                         help="generator: the new shapes (what --reference takes)")
+    parser.add_argument("--augment-scale", type=float, nargs=2, metavar=("LO", "HI"),
+                        help="generator: make each new shape an augmented copy first")
     parser.add_argument("-n", type=int, default=16, help="per category (training) or in all")
     parser.add_argument("-o", "--output", type=Path, required=True)
     args = parser.parse_args(argv)
     if args.kind == "training":
         samples, names = training_samples(args.source, args.n)
     elif args.kind == "generator":
-        samples, names = generator_samples(args.source, args.shapes)
+        samples, names = generator_samples(args.source, args.shapes, args.augment_scale)
     else:
         samples, names = untrained_samples(args.source, args.n)
     meta = {"reference": args.kind, "source": str(args.source)}
     if args.kind == "generator":
         meta["shapes"] = args.shapes
+        if args.augment_scale:
+            meta["augment_scale"] = args.augment_scale
     summary = write_samples(samples, args.output, (0.1, 0.2, 0.5, 1.0), category_names=names,
                             sampling_meta=meta)
     print(f"{len(summary)} {args.kind} reference samples -> {args.output}")

@@ -181,3 +181,26 @@ def test_procedural_counts_can_differ_per_category(tmp_path, monkeypatch):
     with pytest.raises(DataError, match="a count for each of chair, table, bench, lamp; "
                                         "missing lamp"):
         list(build_datamodule(cfg).shapes())
+
+
+def test_augment_scale_sets_how_far_a_copy_is_stretched():
+    """`data.augment_scale` bounds the per-axis stretch of an augmented copy: [1, 1] keeps
+    the shape's proportions (only the shift moves it), the default stretches them; a range
+    that is not 0 < low <= high stops with one message naming the setting."""
+    from armesh.data.preprocess import augment
+
+    sc = next(iter(shapes(1))).complex
+    extent = np.ptp(sc.vertices, axis=0)
+
+    def proportions(scale):
+        copy = augment(sc, np.random.default_rng(3), scale)
+        return np.ptp(copy.vertices, axis=0) / extent
+
+    same = proportions((1.0, 1.0))
+    assert np.allclose(same, same[0], atol=1e-12)  # one factor on every axis
+    stretched = proportions((0.75, 1.25))
+    assert np.ptp(stretched / stretched.max()) > 0.05
+    assert settings(augment_scale=(0.9, 1.1)).key() != settings().key()
+    for bad in [(1.1, 0.9), (0.0, 1.0)]:
+        with pytest.raises(DataError, match="data.augment_scale"):
+            settings(augment_scale=bad)

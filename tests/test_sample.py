@@ -774,6 +774,29 @@ def test_generator_reference_is_new_shapes_in_the_models_own_format(tiny_checkpo
     assert novelty["training shapes"]["n_samples"] == 8
 
 
+def test_generator_reference_can_be_augmented_copies(tiny_checkpoint):
+    """`--augment-scale`: each new shape becomes an augmented copy before it is encoded. At
+    scale [1, 1] a copy is its source moved by one small shift (the proportions kept);
+    at [0.75, 1.25] its proportions change."""
+    from armesh.eval.shapesets import load_shapes
+    from armesh.model.checkpoint import load_checkpoint
+
+    study = experiment_script("reference_samples")
+    cache = Path(load_checkpoint(tiny_checkpoint)[2].cache_dir)
+    spec = "procedural:200000:1"
+    sources = [s.complex.vertices for s in load_shapes(spec)]
+    shifted = study.generator_samples(cache, spec, (1.0, 1.0))[0]
+    stretched = study.generator_samples(cache, spec, (0.75, 1.25))[0]
+    for source, moved, scaled in zip(sources, shifted, stretched):
+        moved = moved.psc.lod().vertices
+        shift = moved.mean(axis=0) - source.mean(axis=0)
+        assert 1e-4 < np.abs(shift).max() <= 0.02 + 1e-3
+        gap = np.linalg.norm((moved - shift)[:, None] - source[None], axis=-1)
+        assert gap.min(axis=1).max() < 1e-3 and gap.min(axis=0).max() < 1e-3  # fp16 only
+        ratio = np.ptp(scaled.psc.lod().vertices, axis=0) / np.ptp(source, axis=0)
+        assert np.ptp(ratio / ratio.max()) > 0.02
+
+
 def test_reference_samples_need_a_finished_psc_cache(tmp_path):
     """A folder that is not a cache, or a face-order cache, stops with one line naming it
     (the references decode PSC splits)."""

@@ -48,6 +48,7 @@ class PreprocessSettings:
     categories: list = field(default_factory=lambda: ["chair", "table", "bench", "lamp"])
     penalties: tuple = (0.0, 1.0, 1.0)
     n_augment: int = 4  # augmented copies per training shape, besides the original
+    augment_scale: tuple = (0.75, 1.25)  # per-axis scale range of an augmented copy
     val_fraction: float = 0.05
     vocab_size: int = 16384
     max_tokens: int = 8192  # longer BPE sequences are dropped (and counted)
@@ -63,9 +64,14 @@ class PreprocessSettings:
             check_kind(self.tokenizer)
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
+        low, high = self.augment_scale
+        if not 0 < low <= high:
+            raise DataError(f"data.augment_scale: {list(self.augment_scale)} is not a range "
+                            "0 < low <= high")
 
     def key(self) -> str:
         blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
+                           "augment_scale": list(self.augment_scale),
                            "code_version": code_version()}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -107,12 +113,13 @@ def coordinate_bound(n_augment: int) -> float:
     return 0.5 + (AUGMENT_SHIFT if n_augment > 0 else 0.0) + FP16_MARGIN
 
 
-def augment(sc, rng):
-    """MeshGPT's recipe: per-axis scale in [0.75, 1.25], back to the unit cube, a small shift."""
+def augment(sc, rng, scale=(0.75, 1.25)):
+    """MeshGPT's recipe: per-axis scale in `scale` ([0.75, 1.25]), back to the unit cube,
+    a small shift."""
     from armesh.geometry.complex import SimplicialComplex
     from armesh.geometry.io import normalize_unit_cube
 
-    v = normalize_unit_cube(sc.vertices * rng.uniform(0.75, 1.25, size=3))[0]
+    v = normalize_unit_cube(sc.vertices * rng.uniform(*scale, size=3))[0]
     v = v + rng.uniform(-AUGMENT_SHIFT, AUGMENT_SHIFT, size=3)
     return SimplicialComplex(v, sc.edges, sc.triangles)
 
@@ -154,7 +161,7 @@ def _encode_unit(job):
         copies = [sc]
         if split == "train":
             rng = np.random.default_rng([settings.seed, zlib.crc32(name.encode())])
-            copies += [augment(sc, rng) for _ in range(settings.n_augment)]
+            copies += [augment(sc, rng, settings.augment_scale) for _ in range(settings.n_augment)]
         cat = settings.categories.index(category) if settings.conditional else None
         for k, copy in enumerate(copies):
             seq, segments = encode_shape(copy, cat)
