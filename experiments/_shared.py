@@ -1,5 +1,6 @@
 """Helpers shared by the experiment scripts: the test meshes (data/meshes), Chamfer and
-Hausdorff distances, a machine description, one timed training step."""
+Hausdorff distances, a machine description, one timed training step, and `run_script`, which
+reports a bad input in one line as the `armesh` command does."""
 
 from __future__ import annotations
 
@@ -50,3 +51,52 @@ def train_step(forward, optimizer, idx, doc, state=None, precision=None) -> None
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
+
+
+def input_errors() -> tuple:
+    """The library's errors that name a bad input (a missing checkpoint, a corrupt cache,
+    a broken mesh or token stream, ...), the OS's (a missing or unreadable file), and a
+    failed `armesh` step that a script runs (which has printed its own one line).
+    Imported only when a script fails, so a script's start pays nothing for it."""
+    from subprocess import CalledProcessError
+
+    from armesh.apps.refine import RefineError
+    from armesh.cli.common import CLIError
+    from armesh.data.sources import DataError
+    from armesh.eval.report import ReportError
+    from armesh.eval.shapesets import ShapeSetError
+    from armesh.geometry.io import MeshError
+    from armesh.geometry.psc import PSCError
+    from armesh.model.checkpoint import CheckpointError
+    from armesh.tokens.bpe import BPEError
+    from armesh.tokens.layout import TokenError
+
+    return (OSError, CalledProcessError, CLIError, DataError, ReportError, ShapeSetError,
+            MeshError, PSCError, CheckpointError, BPEError, TokenError, RefineError)
+
+
+def problem(exc) -> str:
+    """The one line for a bad input; for a failed step, its status and command line."""
+    import shlex
+    from subprocess import CalledProcessError
+
+    if isinstance(exc, CalledProcessError):
+        command = exc.cmd if isinstance(exc.cmd, str) else shlex.join(map(str, exc.cmd))
+        return f"a step failed with exit status {exc.returncode}: {command}"
+    return str(exc)
+
+
+def run_script(main) -> None:
+    """Run a script's `main()` and exit with what it returns. A bad input stops the
+    script with one line naming it and exit status 2, without a traceback; any other
+    error (a bug) keeps its traceback."""
+    try:
+        status = main()
+    except Exception as exc:  # re-raised unless it names a bad input
+        if not isinstance(exc, input_errors()):
+            raise
+        from armesh.cli.common import EXIT_BAD_INPUT
+
+        print(f"{Path(sys.argv[0]).name}: error: {problem(exc)}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    sys.exit(status)

@@ -18,7 +18,6 @@ prints timings and distortion statistics.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -156,4 +155,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from _shared import run_script  # experiments/ is on sys.path when a script runs
+
+    run_script(main)

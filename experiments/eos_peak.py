@@ -104,4 +104,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from _shared import run_script  # experiments/ is on sys.path when a script runs
+
+    run_script(main)

@@ -187,4 +187,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from _shared import run_script  # experiments/ is on sys.path when a script runs
+
+    run_script(main)

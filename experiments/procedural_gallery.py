@@ -10,7 +10,6 @@ boundary-edge statistics per category over --stats-seeds seeds).
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -142,4 +141,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from _shared import run_script  # experiments/ is on sys.path when a script runs
+
+    run_script(main)

@@ -40,21 +40,19 @@ from armesh.model.network import GPT, GPTConfig
 from armesh.tokens.decode import decode_tokens
 
 
-def psc_cache_meta(cache: Path) -> dict:
-    """The metadata of a finished cache of PSC tokens, the only kind these references
-    decode; anything else stops with one line naming the folder."""
+def psc_cache(cache: Path):
+    """(metadata, tokenizer) of a finished cache of PSC tokens, the only kind these
+    references decode. A face-order cache stops here; an unfinished or corrupt one stops
+    in `cache_tokenizer`, which checks every shard (one line each, by `run_script`)."""
     meta = read_meta(cache)
-    if meta.get("status") != "complete":
-        raise SystemExit(f"{cache}: not a finished token cache (no complete meta.json)")
     if meta.get("tokenizer", "psc") != "psc":
         raise SystemExit(f"{cache}: a {meta['tokenizer']} cache; reference samples are "
                          "decoded as PSC splits, so they need a psc cache")
-    return meta
+    return meta, cache_tokenizer(cache)
 
 
 def training_samples(cache: Path, per_category: int):
-    meta = psc_cache_meta(cache)
-    tokenizer = cache_tokenizer(cache)
+    meta, tokenizer = psc_cache(cache)
     categories = meta["settings"]["categories"]
     taken = {c: [] for c in categories}
     for ids, info in TokenShards(cache, "train", shuffle=False).samples(with_info=True):
@@ -67,8 +65,7 @@ def training_samples(cache: Path, per_category: int):
 
 
 def generator_samples(cache: Path, spec: str, augment_scale=None):
-    meta = psc_cache_meta(cache)
-    tokenizer = cache_tokenizer(cache)
+    meta, tokenizer = psc_cache(cache)
     settings = PreprocessSettings(**meta["settings"])
     encode_shape = shape_encoder(settings)  # as the cache's own shapes were encoded
     shapes = [shape for shape in load_shapes(spec) if shape.category in settings.categories]
@@ -127,4 +124,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from _shared import run_script  # experiments/ is on sys.path when a script runs
+
+    run_script(main)

@@ -798,12 +798,15 @@ def test_generator_reference_can_be_augmented_copies(tiny_checkpoint):
 
 
 def test_reference_samples_need_a_finished_psc_cache(tmp_path):
-    """A folder that is not a cache, or a face-order cache, stops with one line naming it
-    (the references decode PSC splits)."""
+    """A folder that is not a finished cache stops in the shard check (a ShardError, one
+    line from `run_script`); a face-order cache stops with one line naming it (the
+    references decode PSC splits)."""
     import json
 
+    from armesh.data.preprocess import ShardError
+
     study = experiment_script("reference_samples")
-    with pytest.raises(SystemExit, match="not a finished token cache"):
+    with pytest.raises(ShardError, match="preprocessing did not finish"):
         study.main(["generator", str(tmp_path), "-o", str(tmp_path / "out")])
     (tmp_path / "meta.json").write_text(json.dumps({"status": "complete",
                                                     "tokenizer": "face_order"}))

@@ -1,0 +1,61 @@
+"""The experiment scripts report a bad input as the `armesh` command does: one line
+naming it, exit status 2, no traceback; a bug keeps its traceback."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+def shared():
+    spec = importlib.util.spec_from_file_location("_shared", EXPERIMENTS / "_shared.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_run_script_turns_a_bad_input_into_one_line(capsys, monkeypatch):
+    from armesh.model.checkpoint import CheckpointError
+
+    helpers = shared()
+    monkeypatch.setattr(sys, "argv", ["/somewhere/study.py"])
+
+    def missing():
+        raise CheckpointError("runs/x.ckpt: no such checkpoint")
+
+    with pytest.raises(SystemExit) as stop:
+        helpers.run_script(missing)
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == "study.py: error: runs/x.ckpt: no such checkpoint\n"
+
+    def failed_step():
+        raise subprocess.CalledProcessError(2, ["armesh", "generate", "a b.ckpt"])
+
+    with pytest.raises(SystemExit):
+        helpers.run_script(failed_step)
+    assert capsys.readouterr().err == ("study.py: error: a step failed with exit status 2: "
+                                       "armesh generate 'a b.ckpt'\n")
+    with pytest.raises(SystemExit) as stop:
+        helpers.run_script(lambda: 3)
+    assert stop.value.code == 3  # main's own status
+
+
+def test_run_script_keeps_a_bugs_traceback():
+    with pytest.raises(KeyError, match="settings"):
+        shared().run_script(lambda: {}["settings"])
+
+
+@pytest.mark.parametrize("script, argument", [("loss_by_kind.py", "{}"),
+                                              ("eos_probe.py", "run={}")])
+def test_a_script_given_a_missing_checkpoint_stops_in_one_line(script, argument, tmp_path):
+    missing = tmp_path / "none.ckpt"
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / script), argument.format(missing)],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith(f"{script}: error: {missing}") and "no such checkpoint" in line
