@@ -107,6 +107,8 @@ def main(argv=None):
     parser.add_argument("-n", type=int, default=16, help="per category (training) or in all")
     parser.add_argument("-o", "--output", type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.augment_scale and not 0 < args.augment_scale[0] <= args.augment_scale[1]:
+        parser.error(f"--augment-scale {args.augment_scale}: need 0 < LO <= HI")
     if args.kind == "training":
         samples, names = training_samples(args.source, args.n)
     elif args.kind == "generator":

@@ -201,6 +201,6 @@ def test_augment_scale_sets_how_far_a_copy_is_stretched():
     stretched = proportions((0.75, 1.25))
     assert np.ptp(stretched / stretched.max()) > 0.05
     assert settings(augment_scale=(0.9, 1.1)).key() != settings().key()
-    for bad in [(1.1, 0.9), (0.0, 1.0)]:
+    for bad in [(1.1, 0.9), (0.0, 1.0), (0.9,)]:
         with pytest.raises(DataError, match="data.augment_scale"):
             settings(augment_scale=bad)

@@ -795,6 +795,8 @@ def test_generator_reference_can_be_augmented_copies(tiny_checkpoint):
         assert gap.min(axis=1).max() < 1e-3 and gap.min(axis=0).max() < 1e-3  # fp16 only
         ratio = np.ptp(scaled.psc.lod().vertices, axis=0) / np.ptp(source, axis=0)
         assert np.ptp(ratio / ratio.max()) > 0.02
+    with pytest.raises(SystemExit):  # the parser's one line: need 0 < LO <= HI
+        study.main(["generator", str(cache), "--augment-scale", "1.2", "0.9", "-o", "unused"])
 
 
 def test_reference_samples_need_a_finished_psc_cache(tmp_path):

@@ -36,6 +36,7 @@ __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augmen
            "shape_encoder", "verify_shards", "ShardError", "code_version", "code_files"]
 
 UNIT_SIZE = 16  # shapes per stage-1 work unit
+AUGMENT_SCALE = (0.75, 1.25)  # MeshGPT's per-axis scale range of an augmented copy
 
 
 class ShardError(DataError):
@@ -48,7 +49,7 @@ class PreprocessSettings:
     categories: list = field(default_factory=lambda: ["chair", "table", "bench", "lamp"])
     penalties: tuple = (0.0, 1.0, 1.0)
     n_augment: int = 4  # augmented copies per training shape, besides the original
-    augment_scale: tuple = (0.75, 1.25)  # per-axis scale range of an augmented copy
+    augment_scale: tuple = AUGMENT_SCALE  # per-axis scale range of an augmented copy
     val_fraction: float = 0.05
     vocab_size: int = 16384
     max_tokens: int = 8192  # longer BPE sequences are dropped (and counted)
@@ -64,14 +65,13 @@ class PreprocessSettings:
             check_kind(self.tokenizer)
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
-        low, high = self.augment_scale
-        if not 0 < low <= high:
-            raise DataError(f"data.augment_scale: {list(self.augment_scale)} is not a range "
+        scale = list(self.augment_scale)
+        if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
+            raise DataError(f"data.augment_scale: {scale} is not a range [low, high] with "
                             "0 < low <= high")
 
     def key(self) -> str:
         blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
-                           "augment_scale": list(self.augment_scale),
                            "code_version": code_version()}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -113,9 +113,8 @@ def coordinate_bound(n_augment: int) -> float:
     return 0.5 + (AUGMENT_SHIFT if n_augment > 0 else 0.0) + FP16_MARGIN
 
 
-def augment(sc, rng, scale=(0.75, 1.25)):
-    """MeshGPT's recipe: per-axis scale in `scale` ([0.75, 1.25]), back to the unit cube,
-    a small shift."""
+def augment(sc, rng, scale=AUGMENT_SCALE):
+    """MeshGPT's recipe: per-axis scale in `scale`, back to the unit cube, a small shift."""
     from armesh.geometry.complex import SimplicialComplex
     from armesh.geometry.io import normalize_unit_cube
 
