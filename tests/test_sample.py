@@ -774,7 +774,7 @@ def test_generator_reference_is_new_shapes_in_the_models_own_format(tiny_checkpo
     assert novelty["training shapes"]["n_samples"] == 8
 
 
-def test_generator_reference_can_be_augmented_copies(tiny_checkpoint):
+def test_generator_reference_can_be_augmented_copies(tiny_checkpoint, tmp_path):
     """`--augment-scale`: each new shape becomes an augmented copy before it is encoded. At
     scale [1, 1] a copy is its source moved by one small shift (the proportions kept);
     at [0.75, 1.25] its proportions change."""
@@ -796,7 +796,9 @@ def test_generator_reference_can_be_augmented_copies(tiny_checkpoint):
         ratio = np.ptp(scaled.psc.lod().vertices, axis=0) / np.ptp(source, axis=0)
         assert np.ptp(ratio / ratio.max()) > 0.02
     with pytest.raises(SystemExit):  # the parser's one line: need 0 < LO <= HI
-        study.main(["generator", str(cache), "--augment-scale", "1.2", "0.9", "-o", "unused"])
+        study.main(["generator", str(cache), "--augment-scale", "1.2", "0.9",
+                    "-o", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
 
 
 def test_reference_samples_need_a_finished_psc_cache(tmp_path):
