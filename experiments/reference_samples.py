@@ -29,8 +29,9 @@ import numpy as np
 import torch
 
 from armesh.data.datamodule import TokenShards, cache_tokenizer
-from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, augment, read_meta,
-                                    shape_encoder)
+from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, augment,
+                                    check_augment_scale, read_meta, shape_encoder)
+from armesh.data.sources import DataError
 from armesh.eval.shapesets import load_shapes
 from armesh.generate.sampler import resolve_categories, sample_categories, settings_for
 from armesh.generate.samples import Sample
@@ -107,8 +108,11 @@ def main(argv=None):
     parser.add_argument("-n", type=int, default=16, help="per category (training) or in all")
     parser.add_argument("-o", "--output", type=Path, required=True)
     args = parser.parse_args(argv)
-    if args.augment_scale and not 0 < args.augment_scale[0] <= args.augment_scale[1]:
-        parser.error(f"--augment-scale {args.augment_scale}: need 0 < LO <= HI")
+    if args.augment_scale:
+        try:
+            check_augment_scale(args.augment_scale, "--augment-scale")
+        except DataError as exc:
+            parser.error(str(exc))
     if args.kind == "training":
         samples, names = training_samples(args.source, args.n)
     elif args.kind == "generator":

@@ -795,7 +795,7 @@ def test_generator_reference_can_be_augmented_copies(tiny_checkpoint, tmp_path):
         assert gap.min(axis=1).max() < 1e-3 and gap.min(axis=0).max() < 1e-3  # fp16 only
         ratio = np.ptp(scaled.psc.lod().vertices, axis=0) / np.ptp(source, axis=0)
         assert np.ptp(ratio / ratio.max()) > 0.02
-    with pytest.raises(SystemExit):  # the parser's one line: need 0 < LO <= HI
+    with pytest.raises(SystemExit):  # the parser's one line: not 0 < LO <= HI
         study.main(["generator", str(cache), "--augment-scale", "1.2", "0.9",
                     "-o", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists()

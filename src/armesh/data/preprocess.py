@@ -33,7 +33,8 @@ from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
-           "shape_encoder", "verify_shards", "ShardError", "code_version", "code_files"]
+           "check_augment_scale", "shape_encoder", "verify_shards", "ShardError",
+           "code_version", "code_files"]
 
 UNIT_SIZE = 16  # shapes per stage-1 work unit
 AUGMENT_SCALE = (0.75, 1.25)  # MeshGPT's per-axis scale range of an augmented copy
@@ -65,10 +66,7 @@ class PreprocessSettings:
             check_kind(self.tokenizer)
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
-        scale = list(self.augment_scale)
-        if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
-            raise DataError(f"data.augment_scale: {scale} is not a range [low, high] with "
-                            "0 < low <= high")
+        check_augment_scale(self.augment_scale)
 
     def key(self) -> str:
         blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
@@ -111,6 +109,13 @@ def coordinate_bound(n_augment: int) -> float:
     the augmentation shift when copies are made, plus a margin for fp16 rounding.
     Samplers give it to the grammar so no generated vertex can fly off."""
     return 0.5 + (AUGMENT_SHIFT if n_augment > 0 else 0.0) + FP16_MARGIN
+
+
+def check_augment_scale(scale, name: str = "data.augment_scale") -> None:
+    """A DataError naming `name` unless `scale` is a range [low, high], 0 < low <= high."""
+    scale = list(scale)
+    if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
+        raise DataError(f"{name}: {scale} is not a range [low, high] with 0 < low <= high")
 
 
 def augment(sc, rng, scale=AUGMENT_SCALE):
