@@ -54,25 +54,16 @@ def train_step(forward, optimizer, idx, doc, state=None, precision=None) -> None
 
 
 def input_errors() -> tuple:
-    """The library's errors that name a bad input (a missing checkpoint, a corrupt cache,
-    a broken mesh or token stream, ...), the OS's (a missing or unreadable file), and a
-    failed `armesh` step that a script runs (which has printed its own one line).
-    Imported only when a script fails, so a script's start pays nothing for it."""
+    """What names a bad input: the library's errors (`armesh.errors.InputError`: a
+    missing checkpoint, a corrupt cache, a broken mesh or token stream, ...), the OS's (a
+    missing or unreadable file), and a failed `armesh` step that a script runs (which has
+    printed its own one line). Imported only when a script fails, so a script's start
+    pays nothing for it."""
     from subprocess import CalledProcessError
 
-    from armesh.apps.refine import RefineError
-    from armesh.cli.common import CLIError
-    from armesh.data.sources import DataError
-    from armesh.eval.report import ReportError
-    from armesh.eval.shapesets import ShapeSetError
-    from armesh.geometry.io import MeshError
-    from armesh.geometry.psc import PSCError
-    from armesh.model.checkpoint import CheckpointError
-    from armesh.tokens.bpe import BPEError
-    from armesh.tokens.layout import TokenError
+    from armesh.errors import InputError
 
-    return (OSError, CalledProcessError, CLIError, DataError, ReportError, ShapeSetError,
-            MeshError, PSCError, CheckpointError, BPEError, TokenError, RefineError)
+    return (OSError, CalledProcessError, InputError)
 
 
 def problem(exc) -> str:

@@ -5,6 +5,7 @@ run by the test command); these checks cover what a layers contract cannot see: 
 between modules of one layer, and private names used across modules."""
 
 import ast
+import importlib
 from pathlib import Path
 
 import grimp
@@ -83,3 +84,31 @@ def test_private_use_is_detected(tmp_path):
 @pytest.mark.parametrize("path", sorted(SRC.rglob("*.py")), ids=lambda p: str(p.relative_to(SRC)))
 def test_no_private_names_across_modules(path):
     assert private_uses(path) == []
+
+
+
+def exception_classes() -> dict[str, type]:
+    """Every class defined in armesh that derives from an exception, by qualified name."""
+    found = {}
+    for path in sorted(SRC.rglob("*.py")):
+        names = [n.name for n in ast.walk(ast.parse(path.read_text()))
+                 if isinstance(n, ast.ClassDef)]
+        if names:
+            module = ".".join(("armesh", *path.relative_to(SRC).with_suffix("").parts))
+            loaded = importlib.import_module(module)
+            found |= {f"{module}.{name}": getattr(loaded, name) for name in names
+                      if isinstance(getattr(loaded, name, None), type)
+                      and issubclass(getattr(loaded, name), BaseException)}
+    return found
+
+
+def test_every_armesh_error_is_an_input_error():
+    """One name catches every bad input (the scripts' `run_script`, `armesh.train`), so a
+    new error class must derive from it, or the scripts would print its traceback."""
+    import armesh
+    from armesh.errors import InputError
+
+    errors = exception_classes()
+    assert "armesh.geometry.io.MeshError" in errors and len(errors) >= 12
+    assert [name for name, cls in errors.items() if not issubclass(cls, InputError)] == []
+    assert armesh.InputError is InputError and issubclass(InputError, ValueError)

@@ -6,6 +6,7 @@ The everyday API, one line each:
     psc = armesh.encode(sc, armesh.GSlimSettings(penalties=(0, 1, 1)))
     armesh.save("half.obj", psc.lod(ratio=0.5))   # any prefix is a coarser mesh
     psc = armesh.PSC.load("bunny.psc.jsonl")
+    armesh.InputError                             # the base of every bad-input error
 
 Names resolve on first use, so `import armesh` stays light (no torch).
 """
@@ -21,6 +22,7 @@ _API = {
     "SimplicialComplex": "armesh.geometry.complex",
     "encode": "armesh.geometry.gslim", "GSlimSettings": "armesh.geometry.gslim",
     "PSC": "armesh.geometry.psc",
+    "InputError": "armesh.errors",
 }
 __all__ = [*_API, "__version__"]
 

@@ -272,12 +272,11 @@ def main():
         if problem:
             raise SystemExit(f"armesh.train: error: {problem}")
         # imported here: `--cfg job` prints the config without loading torch
-        from armesh.data.sources import DataError
-        from armesh.model.checkpoint import CheckpointError
+        from armesh.errors import InputError
 
         try:
             value = train(cfg)
-        except (DataError, CheckpointError) as exc:
+        except InputError as exc:  # a data source, checkpoint, mesh or tokenizer file
             # SystemExit passes Hydra's job runner, so a multirun stops the same way
             raise SystemExit(f"armesh.train: error: {exc}") from None
         return None if value is None else float(value)

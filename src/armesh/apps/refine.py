@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armesh.errors import InputError
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.gslim import GSlimSettings, encode_with_ids
 from armesh.geometry.psc import PSC, Split
@@ -64,7 +65,7 @@ def to_frame(psc: PSC, center, scale: float) -> PSC:
     return PSC(root, splits, dict(psc.meta))
 
 
-class RefineError(ValueError):
+class RefineError(InputError):
     """A coarse input or target that cannot be refined with the given model."""
 
 

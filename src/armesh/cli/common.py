@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from armesh.errors import InputError
+
 EXIT_BAD_INPUT = 2
 
 
-class CLIError(ValueError):
+class CLIError(InputError):
     """A problem with the user's input, reported in one line without a traceback."""
 
 

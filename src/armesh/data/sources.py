@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from armesh.errors import InputError
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.io import MESH_SUFFIXES, MeshError, clean, load, normalize_unit_cube
 
@@ -26,7 +27,7 @@ SHAPENET_SYNSETS = {
 }
 
 
-class DataError(ValueError):
+class DataError(InputError):
     """A data source that cannot be read; the message names the config key to fix."""
 
 

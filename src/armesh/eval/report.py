@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from armesh.errors import InputError
 from armesh.eval.shapesets import load_shapes
 from armesh.geometry.io import atomic_write
 from armesh.eval.samplefiles import FaceSample, load_sample, sample_paths, sample_stem, tokens_at
 
 
-class ReportError(ValueError):
+class ReportError(InputError):
     """Missing or empty sample inputs."""
 
 

@@ -14,13 +14,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from armesh.data.sources import Shape, first_per_category
+from armesh.errors import InputError
 from armesh.geometry.io import MESH_SUFFIXES, load
 from armesh.geometry.psc import PSC, is_psc_path, psc_stem
 
 PROCEDURAL = "procedural:"
 
 
-class ShapeSetError(ValueError):
+class ShapeSetError(InputError):
     """A shape set that names nothing readable."""
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from armesh.errors import InputError
 from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex, canonical_rows
 
@@ -35,7 +36,7 @@ __all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "cl
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
 
 
-class MeshError(ValueError):
+class MeshError(InputError):
     """A mesh file that cannot be read or that holds invalid data."""
 
 

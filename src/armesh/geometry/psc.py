@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from armesh.errors import InputError
 from armesh.geometry import core
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.io import atomic_write
@@ -77,7 +78,7 @@ def psc_stem(path) -> str:
     return name
 
 
-class PSCError(ValueError):
+class PSCError(InputError):
     """A split record that does not fit the complex it is applied to."""
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import torch
 
+from armesh.errors import InputError
 from armesh.model.network import GPT, GPTConfig
 from armesh.tokens.tokenizers import tokenizer_from_json
 
@@ -25,7 +26,7 @@ __all__ = ["CheckpointInfo", "CheckpointError", "save_info", "read_checkpoint",
 INFO_KEY = "armesh"  # the checkpoint entry holding CheckpointInfo as a plain dict
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A file that is not a usable armesh checkpoint; the message starts with its path."""
 
 

@@ -42,6 +42,7 @@ from typing import Iterable, Sequence
 import numpy as np
 from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
 
+from armesh.errors import InputError
 from armesh.tokens import layout as T
 from armesh.geometry.io import atomic_write
 
@@ -54,7 +55,7 @@ N_SPECIAL = 3  # BOS, EOS, PAD
 ALPHABET = [chr(BASE_OFFSET + b) for b in range(T.N_SPLIT_SYMBOLS)]
 
 
-class BPEError(ValueError):
+class BPEError(InputError):
     """Bad input to the tokenizer, or a tokenizer file that cannot be used."""
 
 

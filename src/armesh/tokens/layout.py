@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from armesh.errors import InputError
 from armesh.geometry.psc import PSC, PSCError, Replay, Split, V0, E0, F0
 
 __all__ = ["BYTE0", "FP16_0", "VLABEL0", "FLABEL0", "ELABEL0", "MID0", "N_SPLIT_SYMBOLS",
@@ -53,7 +54,7 @@ MAX_VERTICES = 65536
 FP16_HIGH_VALID = np.array([(b & 0x7C) != 0x7C for b in range(256)])
 
 
-class TokenError(ValueError):
+class TokenError(InputError):
     """A token sequence that breaks the layout or the grammar, with its position."""
 
 
