@@ -209,6 +209,24 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     assert code != 0 and "none.ckpt" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("command, problem", [
+    (["generate", "m.ckpt", "-n", "0", "-o", "out"], "argument -n: must be >= 1, got 0"),
+    (["generate", "m.ckpt", "-n", "two", "-o", "out"], "argument -n: expected a whole number"),
+    (["generate", "m.ckpt", "--batch-size", "0", "-o", "out"], "argument --batch-size: must"),
+    (["refine", "c.obj", "m.ckpt", "-n", "-2", "-o", "out"], "argument -n: must be >= 1"),
+    (["evaluate", "s", "--reference", "r", "--points", "0"], "argument --points: must be >= 1"),
+    (["tokenize", "c.obj", "-o", "t.npy", "--category", "-1"], "--category must be >= 0"),
+])
+def test_a_count_below_one_is_refused_before_anything_is_written(tmp_path, command, problem):
+    """`-n 0` once wrote an empty sample folder with exit status 0, and `--batch-size 0`
+    ended in Python's `range() arg 3 must not be zero`."""
+    (tmp_path / "c.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    code, _, err = run_cli(*command[:1], *[tmp_path / a if a in ("c.obj", "out", "t.npy")
+                                           else a for a in command[1:]])
+    assert code == 2 and problem in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "t.npy").exists()
+
+
 @pytest.mark.parametrize("command", [["generate", "none.ckpt", "-n", "1", "-o", "out"],
                                      ["refine", "coarse.obj", "none.ckpt", "-o", "out"]])
 def test_a_missing_checkpoint_stops_before_torch_is_imported(tmp_path, command):

@@ -362,6 +362,12 @@ def test_bad_arguments(tokenizer, untrained):
     assert SampleSettings(stop_ratio=0.25, expected_vertices=40).max_vertices == 10
     with pytest.raises(ValueError, match="expected_vertices"):
         SampleSettings(stop_ratio=0.5)
+    # a 0 would otherwise read as "no limit" (the sampler's `or`), and a batch of 0 loops
+    for name, value in (("top_k", 0), ("max_tokens", 1), ("max_vertices", 0),
+                        ("expected_vertices", 0), ("min_vertices", -1), ("batch_size", 0)):
+        with pytest.raises(ValueError, match=f"{name} must be >= "):
+            SampleSettings(**{name: value})
+    SampleSettings(top_k=1, max_tokens=2, max_vertices=1, min_vertices=0, batch_size=1)
 
 
 def test_prompt_is_kept_and_pinned_vertices_stay(tokenizer, untrained):

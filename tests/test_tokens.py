@@ -41,6 +41,8 @@ def test_layout_of_one_split():
     assert split[:2].tolist() == [0, 0]
     assert fp16_from_bytes(split[2:8] - FP16_0).tolist() == [0.5, -0.25, 1.0]
     assert split[8] == VLABEL0 + 1 and split[9] == MID0 + 1 and len(split) == 10
+    with pytest.raises(TokenError, match="category -1"):  # CATEGORY0 - 1 is PAD
+        encode_psc(psc, category=-1)
 
 
 def test_triangle_labels_precede_edge_labels():

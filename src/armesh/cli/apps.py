@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from armesh.cli.common import (CLIError, add_gslim_options, add_merge_tolerance,
-                               add_sampling_options, existing_file, gslim_settings)
+                               add_sampling_options, count, existing_file, gslim_settings)
 
 
 # ------------------------------------------------------------------ refine
@@ -87,7 +87,7 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("refine", help="add detail to a coarse mesh with a trained model")
     p.add_argument("coarse", metavar="COARSE")
     p.add_argument("checkpoint", metavar="CKPT")
-    p.add_argument("-n", type=int, default=8)
+    p.add_argument("-n", type=count, default=8)
     p.add_argument("-o", "--output", required=True, metavar="DIR")
     p.add_argument("--ratio", type=float,
                    help="stop at this multiple of the input's vertex count (default: EOS)")

@@ -87,6 +87,18 @@ def psc_of(path, args):
     return PSC.load(path) if is_psc_path(path) else encode_file(path, args)[1]
 
 
+def count(text: str) -> int:
+    """An argparse type for a number of things (samples, points, a batch): a whole
+    number >= 1, so `-n 0` stops with a usage error instead of writing an empty folder."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def ratios(text: str) -> list[float]:
     try:
         values = [float(r) for r in text.split(",")]
@@ -135,7 +147,7 @@ def add_sampling_options(p, batch_size: int, max_tokens_help: str) -> None:
     p.add_argument("--any-segmentation", action="store_true",
                    help="PSC models: also draw ids that BPE would have merged with the id "
                    "before (off by default: the model saw canonical encodings only)")
-    p.add_argument("--batch-size", type=int, default=batch_size)
+    p.add_argument("--batch-size", type=count, default=batch_size)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--no-render", action="store_true", help="no PNG pictures")

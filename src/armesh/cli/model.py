@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from armesh.cli.common import CLIError, add_sampling_options, existing_file
+from armesh.cli.common import CLIError, add_sampling_options, count, existing_file
 from armesh.cli.common import ratios as parse_ratios
 
 
@@ -97,7 +97,7 @@ def add_parsers(sub) -> None:
 
     p = sub.add_parser("generate", help="sample shapes from a trained checkpoint")
     p.add_argument("checkpoint", metavar="CKPT")
-    p.add_argument("-n", type=int, default=16)
+    p.add_argument("-n", type=count, default=16)
     p.add_argument("-o", "--output", required=True, metavar="DIR")
     p.add_argument("--ratios", default="0.1,0.2,0.5,1.0",
                    help="levels of detail written per sample (fractions of the splits; of the "
@@ -125,7 +125,7 @@ def add_parsers(sub) -> None:
                    help="keep the held-out shapes' distances to the training shapes here, "
                    "by content: evaluating more samples against the same sets reuses them")
     p.add_argument("--ratios", default="0.1,0.2,0.5,1.0")
-    p.add_argument("--points", type=int, default=2048)
+    p.add_argument("--points", type=count, default=2048)
     p.add_argument("--no-fid", action="store_true")
     p.add_argument("-o", "--output", help="where evaluation.md/json go (default: SAMPLES_DIR)")
     p.set_defaults(func=cmd_evaluate)

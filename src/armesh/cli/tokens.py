@@ -42,6 +42,8 @@ def load_bpe(path):
 def cmd_tokenize(args):
     from armesh.tokens.layout import encode_psc
 
+    if args.category is not None and args.category < 0:  # before the input is encoded
+        raise CLIError(f"--category must be >= 0 (a category index), got {args.category}")
     bpe = load_bpe(args.bpe)
     psc = psc_of(args.input, args)
     tokens, segments = encode_psc(psc, category=args.category)

@@ -94,6 +94,16 @@ class SampleSettings:
                              "with rerank_branch")
         if self.top_p is not None and not 0 < self.top_p <= 1:
             raise ValueError("top_p must lie in (0, 1]")
+        # a 0 here would read as "no limit" further down (`or`), so it is refused, not ignored
+        for name, least in (("top_k", 1), ("max_tokens", 2), ("max_vertices", 1),
+                            ("expected_vertices", 1)):
+            value = getattr(self, name)
+            if value is not None and value < least:
+                raise ValueError(f"{name} must be >= {least} (leave it out for none), got {value}")
+        if self.min_vertices < 0:
+            raise ValueError(f"min_vertices must be >= 0, got {self.min_vertices}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.stop_ratio is not None:
             if not self.expected_vertices or not 0 < self.stop_ratio <= 1:
                 raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")

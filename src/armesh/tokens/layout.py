@@ -84,6 +84,8 @@ def encode_psc(psc: PSC, category: int | None = None) -> tuple[np.ndarray, list]
     if psc.n_vertices > MAX_VERTICES:
         raise TokenError(f"{psc.n_vertices} vertices: the layout holds at most "
                          f"{MAX_VERTICES} (vsid is uint16)")
+    if category is not None and category < 0:  # CATEGORY0 - 1 is PAD, -2 EOS, ...
+        raise TokenError(f"category {category}: a category index is >= 0")
     root_bytes = fp16_bytes([psc.root])[0]
     root_q = fp16_from_bytes(root_bytes)
     exact = Replay(psc.root)  # the PSC's own positions
