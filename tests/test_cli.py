@@ -209,6 +209,17 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     assert code != 0 and "none.ckpt" in err and "Traceback" not in err
 
 
+def test_evaluate_names_what_is_wrong_with_the_samples_folder(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "a.obj").write_text("v 0 0 0\n")
+    for samples, problem in (("none", "none: no such folder of samples"),
+                             ("a.obj", "a.obj: not a folder"),
+                             ("empty", "empty: no .psc.jsonl or .ids.json samples")):
+        code, _, err = run_cli("evaluate", tmp_path / samples, "--reference", "procedural:0:1",
+                               "--no-fid")
+        assert code == 2 and problem in err and "Traceback" not in err, err
+
+
 @pytest.mark.parametrize("command, problem", [
     (["generate", "m.ckpt", "-n", "0", "-o", "out"], "argument -n: must be >= 1, got 0"),
     (["generate", "m.ckpt", "-n", "two", "-o", "out"], "argument -n: expected a whole number"),
