@@ -317,6 +317,21 @@ def test_missing_or_wrong_path_stops_with_one_line(case, tmp_path, data_paths):
     assert not (tmp_path / "data" / "cache").exists()  # stopped before any preprocessing
 
 
+@pytest.mark.parametrize("override, line", [
+    # raised inside Hydra's instantiate of the datamodule, which wraps it in its own error
+    ("data.augment_scale=[2,1]",
+     "data.augment_scale: [2, 1] is not a range [low, high] with 0 < low <= high"),
+    # used first by SampleAtEnd, after the whole run, unless checked at the start
+    ("sampling.top_k=0", "sampling: top_k must be >= 1 (leave it out for none), got 0"),
+    ("sampling.temperature=0", "sampling: temperature must be > 0"),
+])
+def test_a_bad_setting_stops_with_one_line_before_preprocessing(override, line, tmp_path):
+    proc = run_train(tmp_path, "+experiment=demo", override)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    assert proc.stderr.strip().splitlines()[-1] == f"armesh.train: error: {line}"
+    assert not (tmp_path / "data" / "cache").exists()
+
+
 def test_a_wrong_path_stops_before_torch_is_imported(tmp_path):
     """The entry point checks its paths before loading torch and Lightning (about 7 s on
     2 cores), so a mistyped path stops at once, in a multirun too."""

@@ -14,8 +14,8 @@ from importlib.resources import files
 from pathlib import Path
 
 __all__ = ["CONF_DIR", "compose", "build_datamodule", "check_data_path", "check_pretrained",
-           "path_problem", "checkpoint_info", "cpu_has_native_bf16", "fit_precision_to_cpu",
-           "train", "main"]
+           "path_problem", "check_sampling", "checkpoint_info", "cpu_has_native_bf16",
+           "fit_precision_to_cpu", "train", "main"]
 
 CONF_DIR = str(files("armesh.conf"))
 
@@ -110,6 +110,21 @@ def check_pretrained(cfg) -> None:
     problem = _pretrained_problem(cfg)
     if problem:
         raise CheckpointError(problem)
+
+
+def check_sampling(cfg) -> None:
+    """Stop before any preprocessing or training (SamplingError naming `sampling`) when the
+    run's sampling defaults cannot be used: otherwise they would first fail at the end of
+    the run, when SampleAtEnd draws with them."""
+    from armesh.generate.sampler import SAMPLING_DEFAULTS
+    from armesh.generate.samples import SampleSettings, SamplingError
+
+    given = {key: value for key, value in (cfg.get("sampling") or {}).items()
+             if key in SAMPLING_DEFAULTS and value is not None}
+    try:
+        SampleSettings(**given)
+    except SamplingError as exc:
+        raise SamplingError(f"sampling: {exc}") from None
 
 
 def build_datamodule(cfg):
@@ -238,6 +253,7 @@ def train(cfg):
     import lightning as L
 
     fit_precision_to_cpu(cfg)
+    check_sampling(cfg)
     datamodule = build_datamodule(cfg)
     check_pretrained(cfg)  # before the preprocessing, which can take hours
     L.seed_everything(cfg.seed, workers=True)
@@ -276,9 +292,14 @@ def main():
 
         try:
             value = train(cfg)
-        except InputError as exc:  # a data source, checkpoint, mesh or tokenizer file
+        except Exception as exc:  # re-raised unless it names a bad input
+            # Hydra's instantiate wraps what a `_target_` raises (a DataError of the
+            # datamodule's settings) in its own InstantiationException
+            cause = exc if isinstance(exc, InputError) else exc.__cause__
+            if not isinstance(cause, InputError):
+                raise
             # SystemExit passes Hydra's job runner, so a multirun stops the same way
-            raise SystemExit(f"armesh.train: error: {exc}") from None
+            raise SystemExit(f"armesh.train: error: {cause}") from None
         return None if value is None else float(value)
 
     os.environ.setdefault("WANDB_MODE", "offline")

@@ -16,11 +16,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from armesh.errors import InputError
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.psc import PSC
 from armesh.tokens.faces import prefix_count
 
-__all__ = ["SampleSettings", "Sample", "token_budget", "filtered_scores"]
+__all__ = ["SamplingError", "SampleSettings", "Sample", "token_budget", "filtered_scores"]
+
+
+class SamplingError(InputError):
+    """Sampling settings that cannot be used; the message names the setting."""
 
 
 @dataclass
@@ -74,39 +79,41 @@ class SampleSettings:
 
     def __post_init__(self):
         if self.temperature <= 0:
-            raise ValueError("temperature must be > 0")
+            raise SamplingError("temperature must be > 0")
         if self.geometry_temperature is not None and self.geometry_temperature <= 0:
-            raise ValueError("geometry_temperature must be > 0")
+            raise SamplingError("geometry_temperature must be > 0")
         if self.label_temperature is not None and self.label_temperature <= 0:
-            raise ValueError("label_temperature must be > 0")
+            raise SamplingError("label_temperature must be > 0")
         if self.coarse_temperature is not None and self.coarse_temperature <= 0:
-            raise ValueError("coarse_temperature must be > 0")
+            raise SamplingError("coarse_temperature must be > 0")
         if self.coarse_vertices < 0:
-            raise ValueError("coarse_vertices must be >= 0")
+            raise SamplingError("coarse_vertices must be >= 0")
         if self.rerank < 1:
-            raise ValueError("rerank must be >= 1 (candidates per shape)")
+            raise SamplingError("rerank must be >= 1 (candidates per shape)")
         if self.rerank_branch < 0:
-            raise ValueError("rerank_branch must be >= 0 (vertices)")
+            raise SamplingError("rerank_branch must be >= 0 (vertices)")
         if not 0 <= self.rerank_spread < 1:
-            raise ValueError("rerank_spread must lie in [0, 1) (a quantile)")
+            raise SamplingError("rerank_spread must lie in [0, 1) (a quantile)")
         if self.rerank_spread and self.rerank_branch:
-            raise ValueError("rerank_spread picks among whole draws; it does not combine "
-                             "with rerank_branch")
+            raise SamplingError("rerank_spread picks among whole draws; it does not combine "
+                                "with rerank_branch")
         if self.top_p is not None and not 0 < self.top_p <= 1:
-            raise ValueError("top_p must lie in (0, 1]")
+            raise SamplingError("top_p must lie in (0, 1]")
         # a 0 here would read as "no limit" further down (`or`), so it is refused, not ignored
         for name, least in (("top_k", 1), ("max_tokens", 2), ("max_vertices", 1),
                             ("expected_vertices", 1)):
             value = getattr(self, name)
             if value is not None and value < least:
-                raise ValueError(f"{name} must be >= {least} (leave it out for none), got {value}")
+                raise SamplingError(f"{name} must be >= {least} (leave it out for none), "
+                                    f"got {value}")
         if self.min_vertices < 0:
-            raise ValueError(f"min_vertices must be >= 0, got {self.min_vertices}")
+            raise SamplingError(f"min_vertices must be >= 0, got {self.min_vertices}")
         if self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+            raise SamplingError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.stop_ratio is not None:
             if not self.expected_vertices or not 0 < self.stop_ratio <= 1:
-                raise ValueError("stop_ratio needs expected_vertices and must lie in (0, 1]")
+                raise SamplingError("stop_ratio needs expected_vertices and must lie in "
+                                    "(0, 1]")
             by_ratio = max(1, round(self.stop_ratio * self.expected_vertices))
             self.max_vertices = min(self.max_vertices or by_ratio, by_ratio)
 
