@@ -103,6 +103,27 @@ def test_sources_report_the_config_key(tmp_path):
         list(mesh_folder(tmp_path / "empty"))
 
 
+def test_mesh_folder_says_what_it_skipped_and_what_it_holds(tmp_path):
+    """A ShapeNet-layout folder under the config's default `categories: [none]` once gave
+    only "the data source yielded no shapes", and broken files were dropped unsaid."""
+    triangle = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    for rel, text in (("chair/a.obj", triangle), ("chair/b.obj", ""), ("lamp/c.obj", triangle)):
+        (tmp_path / rel).parent.mkdir(exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    with pytest.raises(DataError, match=r"none of its mesh files is in the wanted categories "
+                       r"\['none'\].*\['chair', 'lamp'\], e.g. data.categories=\[chair,lamp\]"):
+        list(mesh_folder(tmp_path, categories=["none"]))
+    with pytest.warns(UserWarning, match=r"skipped 1 of 3 mesh files .*b.obj: empty file"):
+        shapes = list(mesh_folder(tmp_path))
+    assert [(s.name, s.category) for s in shapes] == [("chair/a", "chair"), ("lamp/c", "lamp")]
+    assert [s.name for s in mesh_folder(tmp_path, categories=["lamp"])] == ["lamp/c"]
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "d.obj").write_text("")
+    with pytest.raises(DataError, match=r"none of its 1 mesh files could be read \(first: "
+                       r".*d.obj: empty file\)"):
+        list(mesh_folder(tmp_path / "broken"))
+
+
 def test_datamodule_from_the_data_group_reads_its_source_lazily(tmp_path):
     source = {"_target_": "armesh.data.sources.procedural", "n_per_category": 2}
     module = dm.ARMeshDataModule(source, categories=["chair", "lamp"], filter_categories=["lamp"],

@@ -8,6 +8,7 @@ key to set.
 from __future__ import annotations
 
 import pickle
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -149,27 +150,47 @@ def _meshgpt_columns(data, path, key):
 def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
                 categories=None, key="data.source.path"):
     """Any folder of OBJ/PLY/OFF/STL/GLB files; the category is the first subfolder name
-    (ShapeNetCore and Thingi10K layouts). Meshes over `max_faces` triangles are simplified
-    with GSlim to the budget, or skipped when `simplify_over_budget` is false."""
+    (ShapeNetCore and Thingi10K layouts), "none" for a file at the top. Meshes over
+    `max_faces` triangles are simplified with GSlim to the budget, or skipped when
+    `simplify_over_budget` is false. A file that cannot be read is skipped (a big
+    collection has some) and counted in one warning at the end; a folder with nothing
+    in `categories`, or nothing readable, is a DataError that says what it holds."""
     root = _require_path(path, key)
     files = sorted(p for p in root.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
     if not files:
         raise DataError(f"{key}={root}: no mesh files ({', '.join(MESH_SUFFIXES)}) found")
-    wanted = set(categories) if categories else None
+    category_of = {file: _folder_category(file, root) for file in files}
+    wanted = set(categories) if categories else set(category_of.values())
+    files = [file for file in files if category_of[file] in wanted]
+    if not files:
+        found = sorted(set(category_of.values()))
+        raise DataError(f"{key}={root}: none of its mesh files is in the wanted categories "
+                        f"{sorted(wanted)} (data.categories); its categories, from the first "
+                        f"subfolder: {found}, e.g. data.categories=[{','.join(found)}]")
+    unreadable = []
     for file in files:
         rel = file.relative_to(root)
-        category = rel.parts[0] if len(rel.parts) > 1 else "none"
-        if wanted is not None and category not in wanted:
-            continue
         try:
             sc, _ = load(file)
-        except MeshError:
-            continue  # a broken file in a big collection is skipped, not fatal
+        except MeshError as exc:
+            unreadable.append(str(exc))
+            continue
         if sc.n_triangles > max_faces:
             if not simplify_over_budget:
                 continue
             sc = simplify_to_triangles(sc, max_faces)
-        yield Shape(str(rel.with_suffix("")), category, sc)
+        yield Shape(str(rel.with_suffix("")), category_of[file], sc)
+    if len(unreadable) == len(files):
+        raise DataError(f"{key}={root}: none of its {len(files)} mesh files could be read "
+                        f"(first: {unreadable[0]})")
+    if unreadable:
+        warnings.warn(f"{key}={root}: skipped {len(unreadable)} of {len(files)} mesh files "
+                      f"that could not be read (first: {unreadable[0]})", stacklevel=2)
+
+
+def _folder_category(file: Path, root: Path) -> str:
+    rel = file.relative_to(root)
+    return rel.parts[0] if len(rel.parts) > 1 else "none"
 
 
 def simplify_to_triangles(sc: SimplicialComplex, max_faces: int) -> SimplicialComplex:
