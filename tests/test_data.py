@@ -103,6 +103,24 @@ def test_sources_report_the_config_key(tmp_path):
         list(mesh_folder(tmp_path / "empty"))
 
 
+@pytest.mark.parametrize("vertex, face, problem", [
+    ((np.nan, 1, 0), (0, 1, 2), "1 vertices have NaN or infinite coordinates"),
+    ((0, 1, 0), (0, 1, -1), "face index out of range"),  # numpy would have wrapped it
+    ((0, 1, 0), (0, 1, 7), "face index out of range"),
+])
+def test_a_broken_shapenet_shape_is_named(tmp_path, vertex, face, problem):
+    """NaN coordinates once ended in a traceback from a preprocessing worker."""
+    import pickle
+
+    shape = {"names": ["03001627_0007"], "faces": [np.array([face])],
+             "vertices": [np.array([(0, 0, 0), (1, 0, 0), vertex], np.float32)]}
+    (tmp_path / "s.pkl").write_bytes(pickle.dumps({"train": shape}))
+    with pytest.raises(DataError) as error:
+        list(shapenet_meshgpt(tmp_path / "s.pkl"))
+    assert str(error.value).startswith(f"data.source.path={tmp_path / 's.pkl'}: shape "
+                                       f"03001627_0007: {problem}")
+
+
 def test_mesh_folder_says_what_it_skipped_and_what_it_holds(tmp_path):
     """A ShapeNet-layout folder under the config's default `categories: [none]` once gave
     only "the data source yielded no shapes", and broken files were dropped unsaid."""

@@ -16,7 +16,8 @@ import numpy as np
 
 from armesh.errors import InputError
 from armesh.geometry.complex import SimplicialComplex
-from armesh.geometry.io import MESH_SUFFIXES, MeshError, clean, load, normalize_unit_cube
+from armesh.geometry.io import (MESH_SUFFIXES, MeshError, check_arrays, clean, load,
+                                normalize_unit_cube)
 
 __all__ = ["Shape", "DataError", "procedural", "shapenet_meshgpt", "mesh_folder",
            "simplify_to_triangles", "first_per_category", "SHAPENET_SYNSETS"]
@@ -122,10 +123,14 @@ def shapenet_meshgpt(path, split: str = "train", categories=None, key="data.sour
         f = np.asarray(f, dtype=np.int64)
         triangles = np.concatenate([f[:, [0, k, k + 1]] for k in range(1, f.shape[1] - 1)]) \
             if f.ndim == 2 and f.shape[1] >= 3 else np.zeros((0, 3), np.int64)
-        try:
-            sc = clean(v, np.zeros((0, 2), np.int64), triangles)
+        where = f"{key}={path}: shape {name}"
+        try:  # NaN would first fail in a preprocessing worker, a negative index wrap
+            v, edges, triangles = check_arrays(v, None, triangles, where)
+            sc = clean(v, edges, triangles)
+        except MeshError as exc:
+            raise DataError(str(exc)) from None
         except (ValueError, IndexError) as exc:
-            raise DataError(f"{key}={path}: shape {name}: {exc}") from None
+            raise DataError(f"{where}: {exc}") from None
         count += 1
         yield Shape(str(name), category, _normalized(sc))
     if count == 0:

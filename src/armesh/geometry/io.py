@@ -270,7 +270,7 @@ def check_arrays(vertices, edges, triangles, where):
     n = len(v)
     for name, rows in (("edge", e), ("face", t)):
         if len(rows) and (rows.min() < 0 or rows.max() >= n):
-            raise MeshError(f"{where}: {name} index out of range (file has {n} vertices)")
+            raise MeshError(f"{where}: {name} index out of range (the mesh has {n} vertices)")
     return v, e, t
 
 
