@@ -64,6 +64,20 @@ def test_config_round_trip_and_validation():
         tiny_config(attention="magic")
     with pytest.raises(ValueError, match="divisible"):
         tiny_config(n_head=5)
+    from armesh.errors import InputError
+    from armesh.model.module import check_optimizer
+
+    for bad, key in ((dict(n_head=0), "model.n_head=0"), (dict(n_layer=0), "model.n_layer=0"),
+                     (dict(dropout=1.0), "model.dropout=1.0")):
+        with pytest.raises(InputError, match=key):  # a config error, reported in one line
+            tiny_config(**bad)
+    check_optimizer(lr=1e-3, weight_decay=0.0, warmup_steps=0, total_steps=1, min_lr_ratio=1.0,
+                    grad_clip=None)
+    for bad in (dict(lr=0.0), dict(weight_decay=-0.1), dict(warmup_steps=-1),
+                dict(total_steps=-1), dict(min_lr_ratio=1.5), dict(grad_clip=-1.0)):
+        (key, value), = bad.items()
+        with pytest.raises(InputError, match=f"module.{key}={value}; expected"):
+            check_optimizer(**bad)
 
 
 def test_document_segments_positions():

@@ -14,7 +14,7 @@ from importlib.resources import files
 from pathlib import Path
 
 __all__ = ["CONF_DIR", "compose", "build_datamodule", "check_data_path", "check_pretrained",
-           "path_problem", "check_sampling", "checkpoint_info", "cpu_has_native_bf16",
+           "path_problem", "check_settings", "checkpoint_info", "cpu_has_native_bf16",
            "fit_precision_to_cpu", "train", "main"]
 
 CONF_DIR = str(files("armesh.conf"))
@@ -112,13 +112,22 @@ def check_pretrained(cfg) -> None:
         raise CheckpointError(problem)
 
 
-def check_sampling(cfg) -> None:
-    """Stop before any preprocessing or training (SamplingError naming `sampling`) when the
-    run's sampling defaults cannot be used: otherwise they would first fail at the end of
-    the run, when SampleAtEnd draws with them."""
+def check_settings(cfg) -> None:
+    """Stop before any preprocessing (which can take hours) or training when the model,
+    the optimizer or the run's sampling defaults cannot be used (ModelConfigError,
+    SamplingError, naming the key): the model is otherwise built after preprocessing, and
+    the sampling defaults are first used at the very end, when SampleAtEnd draws."""
+    from omegaconf import OmegaConf
+
     from armesh.generate.sampler import SAMPLING_DEFAULTS
     from armesh.generate.samples import SampleSettings, SamplingError
+    from armesh.model.module import OPTIMIZER_RULES, check_optimizer
+    from armesh.model.network import GPTConfig
 
+    # the cache decides the real vocabulary; any positive size checks the rest
+    GPTConfig.from_dict({**OmegaConf.to_container(cfg.model, resolve=True), "vocab_size": 1})
+    module = OmegaConf.to_container(cfg.module, resolve=True)
+    check_optimizer(**{key: module[key] for key in OPTIMIZER_RULES if key in module})
     given = {key: value for key, value in (cfg.get("sampling") or {}).items()
              if key in SAMPLING_DEFAULTS and value is not None}
     try:
@@ -253,7 +262,7 @@ def train(cfg):
     import lightning as L
 
     fit_precision_to_cpu(cfg)
-    check_sampling(cfg)
+    check_settings(cfg)
     datamodule = build_datamodule(cfg)
     check_pretrained(cfg)  # before the preprocessing, which can take hours
     L.seed_everything(cfg.seed, workers=True)

@@ -67,6 +67,13 @@ class PreprocessSettings:
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
         check_augment_scale(self.augment_scale)
+        penalties = list(self.penalties)
+        if len(penalties) != 3 or not all(np.isfinite(p) and p >= 0 for p in penalties):
+            raise DataError(f"data.penalties: {penalties} is not three numbers V E F >= 0")
+        if self.n_augment < 0:
+            raise DataError(f"data.n_augment={self.n_augment}; expected >= 0 copies")
+        if not 0 <= self.val_fraction < 1:
+            raise DataError(f"data.val_fraction={self.val_fraction}; expected 0 <= it < 1")
 
     def key(self) -> str:
         blob = json.dumps({**asdict(self), "penalties": list(self.penalties),
@@ -267,11 +274,12 @@ def preprocess(shapes, root, settings: PreprocessSettings, workers: int = 1,
             return out
         except ShardError:
             pass  # rebuild stage 2 below; stage-1 units are reused when valid
-    unit_dir = out / f"units-{unit_size}"  # unit files depend on how shapes were chunked
-    unit_dir.mkdir(parents=True, exist_ok=True)
+    # read before anything is written, so a source that fails leaves no folder behind
     shapes = [(s.name, s.category, s.complex) for s in shapes]
     if not shapes:
         raise DataError("the data source yielded no shapes: check data.source settings")
+    unit_dir = out / f"units-{unit_size}"  # unit files depend on how shapes were chunked
+    unit_dir.mkdir(parents=True, exist_ok=True)
     units = [shapes[i:i + unit_size] for i in range(0, len(shapes), unit_size)]
     index, count = shard
     todo = [(u, units[u], settings) for u in range(len(units))

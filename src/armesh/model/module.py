@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 
 from armesh.model.checkpoint import CheckpointInfo, load_weights, save_info
-from armesh.model.network import GPT, GPTConfig, maybe_compile
+from armesh.model.network import GPT, GPTConfig, ModelConfigError, maybe_compile
 
 __all__ = ["ARMeshLM", "warmup_cosine"]
 
@@ -23,6 +23,27 @@ def warmup_cosine(step: int, warmup: int, total: int, min_ratio: float) -> float
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+# each optimizer setting's rule, as a test and the words for its message
+OPTIMIZER_RULES = {
+    "lr": (lambda v: v > 0, "> 0"),
+    "weight_decay": (lambda v: v >= 0, ">= 0"),
+    "warmup_steps": (lambda v: v >= 0, ">= 0"),
+    # the cosine needs an end: -1 (Lightning's "no limit") would decay at once
+    "total_steps": (lambda v: v >= 1, ">= 1 (it follows trainer.max_steps)"),
+    "min_lr_ratio": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "grad_clip": (lambda v: v is None or v >= 0, ">= 0, or null for none"),
+}
+
+
+def check_optimizer(**settings) -> None:
+    """A ModelConfigError naming the `module.` key of the first unusable setting (torch
+    would say "Invalid learning rate" from inside the optimizer, without the key)."""
+    for name, value in settings.items():
+        ok, expected = OPTIMIZER_RULES[name]
+        if not ok(value):
+            raise ModelConfigError(f"module.{name}={value}; expected {expected}")
+
+
 class ARMeshLM(L.LightningModule):
     """`info` is the checkpoint contract (model config, tokenizer, data settings) that
     every checkpoint of this module carries; `pretrained` a checkpoint whose weights
@@ -32,6 +53,8 @@ class ARMeshLM(L.LightningModule):
                  betas=(0.9, 0.95), warmup_steps: int = 1000, total_steps: int = 100_000,
                  min_lr_ratio: float = 0.1, grad_clip: float = 1.0, pretrained: str | None = None):
         super().__init__()
+        check_optimizer(lr=lr, weight_decay=weight_decay, warmup_steps=warmup_steps,
+                        total_steps=total_steps, min_lr_ratio=min_lr_ratio, grad_clip=grad_clip)
         # the contract travels as its own checkpoint entry, not among the hyperparameters
         self.save_hyperparameters(ignore=["info"])
         self.info = info

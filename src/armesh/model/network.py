@@ -31,6 +31,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from armesh.errors import InputError
 from armesh.tokens.state import N_STATE, STATE_SIZES
 
 BACKENDS = ("auto", "segments", "sdpa_mask", "flex", "varlen", "reference")
@@ -38,6 +39,10 @@ BACKENDS = ("auto", "segments", "sdpa_mask", "flex", "varlen", "reference")
 
 # -----------------------------------------------------------------------------
 # config
+
+
+class ModelConfigError(InputError):
+    """A model or optimizer setting that cannot be used; the message names its config key."""
 
 
 @dataclass
@@ -61,14 +66,23 @@ class GPTConfig:
     state_fields: int = N_STATE
 
     def __post_init__(self):
+        for name in ("vocab_size", "n_layer", "n_head", "n_embd", "max_seq_len"):
+            if getattr(self, name) < 1:
+                raise ModelConfigError(f"model.{name}={getattr(self, name)}; expected >= 1")
+        if not 0 <= self.dropout < 1:
+            raise ModelConfigError(f"model.dropout={self.dropout}; expected 0 <= dropout < 1")
         if self.n_embd % self.n_head:
-            raise ValueError(f"n_embd={self.n_embd} is not divisible by n_head={self.n_head}")
+            raise ModelConfigError(f"model.n_embd={self.n_embd} is not divisible by "
+                                   f"model.n_head={self.n_head}")
         if (self.n_embd // self.n_head) % 2:
-            raise ValueError("the head dimension n_embd // n_head must be even for RoPE")
+            raise ModelConfigError("the head dimension model.n_embd // model.n_head must be "
+                                   "even for RoPE")
         if self.attention not in BACKENDS:
-            raise ValueError(f"attention={self.attention!r}; expected one of {BACKENDS}")
+            raise ModelConfigError(f"model.attention={self.attention!r}; expected one of "
+                                   f"{BACKENDS}")
         if not 1 <= self.state_fields <= N_STATE:
-            raise ValueError(f"state_fields={self.state_fields}; expected 1..{N_STATE}")
+            raise ModelConfigError(f"model.state_fields={self.state_fields}; expected "
+                                   f"1..{N_STATE}")
 
     def to_dict(self) -> dict:
         return asdict(self)
