@@ -73,8 +73,13 @@ def test_config_round_trip_and_validation():
             tiny_config(**bad)
     check_optimizer(lr=1e-3, weight_decay=0.0, warmup_steps=0, total_steps=1, min_lr_ratio=1.0,
                     grad_clip=None)
+    from armesh.model.module import warmup_cosine
+
+    check_optimizer(total_steps=-1)  # Lightning's "no step limit": a constant rate after warm-up
+    assert [warmup_cosine(s, 2, -1, 0.1) for s in (0, 1, 2, 500)] == [0.5, 1.0, 1.0, 1.0]
+    assert warmup_cosine(2, 2, 12, 0.1) == 1.0 and warmup_cosine(12, 2, 12, 0.1) == 0.1
     for bad in (dict(lr=0.0), dict(weight_decay=-0.1), dict(warmup_steps=-1),
-                dict(total_steps=-1), dict(min_lr_ratio=1.5), dict(grad_clip=-1.0)):
+                dict(total_steps=0), dict(min_lr_ratio=1.5), dict(grad_clip=-1.0)):
         (key, value), = bad.items()
         with pytest.raises(InputError, match=f"module.{key}={value}; expected"):
             check_optimizer(**bad)

@@ -327,13 +327,13 @@ def test_missing_or_wrong_path_stops_with_one_line(case, tmp_path, data_paths):
     # the model and the optimizer are built after preprocessing, which can take hours
     ("model.n_head=3", "model.n_embd=256 is not divisible by model.n_head=3"),
     ("module.lr=-1", "module.lr=-1; expected > 0"),
-    ("trainer.max_steps=-1", "module.total_steps=-1; expected >= 1 (it follows "
-                             "trainer.max_steps)"),
+    ("trainer.max_steps=0", "module.total_steps=0; expected >= 1, or -1 for no decay (it "
+                            "follows trainer.max_steps)"),
     ("data.val_fraction=1.5", "data.val_fraction=1.5; expected 0 <= it < 1"),
     ("data.penalties=[1,2]", "data.penalties: [1, 2] is not three numbers V E F >= 0"),
     ("data.n_augment=-1", "data.n_augment=-1; expected >= 0 copies"),
     ("data.source.n_per_category=0",
-     "data.source.n_per_category: 0; expected >= 1 shape per category"),
+     "data.source.n_per_category=0; expected >= 1 shape per category"),
 ])
 def test_a_bad_setting_stops_with_one_line_before_preprocessing(override, line, tmp_path):
     proc = run_train(tmp_path, "+experiment=demo", override)

@@ -55,24 +55,26 @@ def _normalized(sc: SimplicialComplex) -> SimplicialComplex:
 
 
 def _counts(n_per_category, wanted) -> dict:
-    """Category -> how many shapes (at least one each): one count for all, or one per
-    category (a mapping that names every wanted category, e.g. {chair: 1000, table: 1000,
-    bench: 1000, lamp: 2000}, to give the category a model learns worst more of the data)."""
-    if hasattr(n_per_category, "keys"):
-        missing = [c for c in wanted if c not in n_per_category.keys()]
-        extra = [c for c in n_per_category.keys() if c not in wanted]
-        problems = [f"{label} {', '.join(map(str, names))}"
-                    for label, names in (("missing", missing), ("not wanted", extra)) if names]
-        if problems:
-            raise DataError("data.source.n_per_category: a mapping must give a count for each "
-                            f"of {', '.join(wanted)}; {'; '.join(problems)}")
-        counts = {category: int(n_per_category[category]) for category in wanted}
-    else:
-        counts = {category: int(n_per_category) for category in wanted}
-    few = {category: n for category, n in counts.items() if n < 1}
-    if few:
-        given = few if hasattr(n_per_category, "keys") else n_per_category
-        raise DataError(f"data.source.n_per_category: {given}; expected >= 1 shape per category")
+    """Category -> how many shapes: one count (>= 1) for all, or one per category (a
+    mapping that names every wanted category, e.g. {chair: 1000, table: 1000, bench: 1000,
+    lamp: 2000}, to give the category a model learns worst more of the data; 0 leaves a
+    category out)."""
+    if not hasattr(n_per_category, "keys"):
+        if int(n_per_category) < 1:
+            raise DataError(f"data.source.n_per_category={n_per_category}; expected >= 1 "
+                            "shape per category")
+        return {category: int(n_per_category) for category in wanted}
+    missing = [c for c in wanted if c not in n_per_category.keys()]
+    extra = [c for c in n_per_category.keys() if c not in wanted]
+    problems = [f"{label} {', '.join(map(str, names))}"
+                for label, names in (("missing", missing), ("not wanted", extra)) if names]
+    if problems:
+        raise DataError("data.source.n_per_category: a mapping must give a count for each of "
+                        f"{', '.join(wanted)}; {'; '.join(problems)}")
+    counts = {category: int(n_per_category[category]) for category in wanted}
+    if min(counts.values()) < 0 or not sum(counts.values()):
+        raise DataError(f"data.source.n_per_category: {counts}; expected >= 0 shapes per "
+                        "category (0 leaves one out) and some in all")
     return counts
 
 

@@ -22,9 +22,10 @@ class ReportError(InputError):
 
 
 def sample_files(folder) -> list[Path]:
+    if not Path(folder).exists():
+        raise ReportError(f"{folder}: no such folder of samples")
     if not Path(folder).is_dir():
-        raise ReportError(f"{folder}: no such folder of samples" if not Path(folder).exists()
-                          else f"{folder}: not a folder (give the folder armesh generate wrote)")
+        raise ReportError(f"{folder}: not a folder (give the folder armesh generate wrote)")
     files = sample_paths(folder)
     if not files:
         raise ReportError(f"{folder}: no .psc.jsonl or .ids.json samples "

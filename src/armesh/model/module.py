@@ -16,9 +16,12 @@ __all__ = ["ARMeshLM", "warmup_cosine"]
 
 
 def warmup_cosine(step: int, warmup: int, total: int, min_ratio: float) -> float:
-    """Learning-rate factor: linear warm-up, then cosine decay to `min_ratio`."""
+    """Learning-rate factor: linear warm-up, then cosine decay to `min_ratio` at `total`;
+    `total` -1 (Lightning's "no step limit", as with trainer.max_epochs) holds it at 1."""
     if step < warmup:
         return (step + 1) / max(1, warmup)
+    if total < 0:
+        return 1.0
     progress = min(1.0, (step - warmup) / max(1, total - warmup))
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
@@ -28,8 +31,8 @@ OPTIMIZER_RULES = {
     "lr": (lambda v: v > 0, "> 0"),
     "weight_decay": (lambda v: v >= 0, ">= 0"),
     "warmup_steps": (lambda v: v >= 0, ">= 0"),
-    # the cosine needs an end: -1 (Lightning's "no limit") would decay at once
-    "total_steps": (lambda v: v >= 1, ">= 1 (it follows trainer.max_steps)"),
+    "total_steps": (lambda v: v >= 1 or v == -1,
+                    ">= 1, or -1 for no decay (it follows trainer.max_steps)"),
     "min_lr_ratio": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "grad_clip": (lambda v: v is None or v >= 0, ">= 0, or null for none"),
 }
