@@ -209,6 +209,16 @@ def test_generate_and_evaluate_end_to_end(tmp_path, tiny_checkpoint):
     assert code != 0 and "none.ckpt" in err and "Traceback" not in err
 
 
+def test_preprocess_reports_a_refused_data_setting_itself(tmp_path):
+    """Hydra wraps what the datamodule raises; its first line named only the target."""
+    code, _, err = run_cli("preprocess", "--experiment", "demo", "--cache", tmp_path / "cache",
+                           "data.penalties=[1]")
+    assert code == 2 and "Traceback" not in err
+    assert err.strip() == ("armesh preprocess: error: data.penalties: [1] is not three numbers "
+                           "V E F >= 0")
+    assert not (tmp_path / "cache").exists()
+
+
 def test_evaluate_names_what_is_wrong_with_the_samples_folder(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "a.obj").write_text("v 0 0 0\n")

@@ -297,15 +297,13 @@ def main():
         if problem:
             raise SystemExit(f"armesh.train: error: {problem}")
         # imported here: `--cfg job` prints the config without loading torch
-        from armesh.errors import InputError
+        from armesh.errors import input_error_of
 
         try:
             value = train(cfg)
         except Exception as exc:  # re-raised unless it names a bad input
-            # Hydra's instantiate wraps what a `_target_` raises (a DataError of the
-            # datamodule's settings) in its own InstantiationException
-            cause = exc if isinstance(exc, InputError) else exc.__cause__
-            if not isinstance(cause, InputError):
+            cause = input_error_of(exc)  # also a DataError inside Hydra's instantiate
+            if cause is None:
                 raise
             # SystemExit passes Hydra's job runner, so a multirun stops the same way
             raise SystemExit(f"armesh.train: error: {cause}") from None

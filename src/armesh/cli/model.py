@@ -11,6 +11,7 @@ def cmd_preprocess(args):
     from omegaconf.errors import OmegaConfBaseException
 
     from armesh.data.preprocess import read_meta
+    from armesh.errors import input_error_of
     from armesh.train import build_datamodule, compose
 
     try:
@@ -27,7 +28,8 @@ def cmd_preprocess(args):
         out = build_datamodule(cfg).build_cache(workers=args.workers, shard=(index, count),
                                                 progress=not args.quiet)
     except (HydraException, OmegaConfBaseException) as exc:
-        raise CLIError(f"config: {str(exc).splitlines()[0]}") from None
+        cause = input_error_of(exc)  # a data setting, refused inside Hydra's instantiate
+        raise CLIError(str(cause) if cause else f"config: {str(exc).splitlines()[0]}") from None
     meta = read_meta(out)
     if meta.get("status") != "complete":
         print(f"{out}: work units of shard {index}/{count} done; run the remaining shards, "
