@@ -40,13 +40,16 @@ def load_bpe(path):
 
 
 def cmd_tokenize(args):
-    from armesh.tokens.layout import encode_psc
+    from armesh.tokens.layout import TokenError, encode_psc
 
     if args.category is not None and args.category < 0:  # before the input is encoded
         raise CLIError(f"--category must be >= 0 (a category index), got {args.category}")
     bpe = load_bpe(args.bpe)
     psc = psc_of(args.input, args)
-    tokens, segments = encode_psc(psc, category=args.category)
+    try:
+        tokens, segments = encode_psc(psc, category=args.category)
+    except TokenError as exc:  # e.g. an offset beyond fp16 in a --no-normalize file
+        raise CLIError(f"{args.input}: {exc}") from None
     counts = {"splits": len(psc.splits), "vertices": psc.n_vertices,
               "base_tokens": len(tokens), "base_tokens_per_vertex": len(tokens) / psc.n_vertices}
     out = tokens
