@@ -58,6 +58,11 @@ def test_refine_move_input_and_bad_input(tmp_path, tiny_checkpoint):
         code, _, err = run_cli("refine", coarse, tiny_checkpoint, "--ratio", ratio,
                                "-o", tmp_path / "b")
         assert code == 2 and "--ratio" in err and "Traceback" not in err
+    for option, value in (("--max-vertices", "8"), ("--ratio", "1.01")):  # 8.08 rounds to 8
+        code, _, err = run_cli("refine", coarse, tiny_checkpoint, option, value,
+                               "-o", tmp_path / "b")
+        assert code == 2 and "a target of 8 vertices" in err and "adds nothing to the " \
+            "input's 8" in err and not (tmp_path / "b").exists()
     big = tmp_path / "big.obj"
     save(big, generate("chair", 1))  # more tokens than the tiny model's context holds
     code, _, err = run_cli("refine", big, tiny_checkpoint, "--max-tokens", "64",

@@ -92,6 +92,9 @@ def refine_file(coarse_path, model, tokenizer, out, n: int, settings: SampleSett
     if ratio is not None and ratio <= 1:
         raise RefineError(f"--ratio must be > 1 (a multiple of the input's {m} vertices)")
     target = round(ratio * m) if ratio is not None else settings.max_vertices
+    if target is not None and target <= m:  # min_vertices m + 1 would overrule it
+        raise RefineError(f"a target of {target} vertices (--max-vertices, or --ratio times "
+                          f"the input's) adds nothing to the input's {m}")
     settings = replace(settings, min_vertices=m + 1, max_vertices=target)
     budget = token_budget(model, settings)
     if len(prompt.ids) + 3 >= budget:
