@@ -59,7 +59,9 @@ def main(argv=None) -> None:
     parser.add_argument("--vertices", type=int, default=82)
     args = parser.parse_args(argv)
     for item in args.runs:
-        name, _, folder = item.partition("=")
+        name, sign, folder = item.partition("=")
+        if not (name and sign and folder):
+            parser.error(f"{item!r}: expected NAME=RUN_DIR (a run folder holding checkpoints/)")
         run = Path(folder)
         r = probe(run / "checkpoints" / "last.ckpt", run / "samples", args.vertices)
         print(f"{name}: P(EOS) at the true end of a val shape {r['val_end']:.3f}, at val "

@@ -59,3 +59,14 @@ def test_a_script_given_a_missing_checkpoint_stops_in_one_line(script, argument,
     assert "Traceback" not in proc.stderr
     line, = proc.stderr.strip().splitlines()
     assert line.startswith(f"{script}: error: {missing}") and "no such checkpoint" in line
+
+
+def test_eos_probe_refuses_a_run_without_its_name(tmp_path):
+    """A bare path once became NAME=path with an empty folder: 'checkpoints/last.ckpt:
+    no such checkpoint', about a file the user never named."""
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "eos_probe.py"), "runs/a.ckpt"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "eos_probe.py: error: 'runs/a.ckpt': expected NAME=RUN_DIR (a run folder holding "
+        "checkpoints/)")
