@@ -219,9 +219,25 @@ def test_preprocess_reports_a_refused_data_setting_itself(tmp_path):
     code, _, err = run_cli("preprocess", "--experiment", "demo", "--cache", tmp_path / "cache",
                            "data.penalties=[1]")
     assert code == 2 and "Traceback" not in err
-    assert err.strip() == ("armesh preprocess: error: data.penalties: [1] is not three numbers "
-                           "V E F >= 0")
+    assert err.strip() == ("armesh preprocess: error: data.penalties must be three finite "
+                           "numbers >= 0, got (1,)")
     assert not (tmp_path / "cache").exists()
+
+
+@pytest.mark.parametrize("command, problem", [
+    # the ratio became a vertex target first, and the message named --vertices
+    (["simplify", "c.obj", "-o", "out.obj", "--ratio", "1.5"],
+     "--ratio must lie in [0, 1], got 1.5"),
+    # a negative tolerance was taken as "exact duplicates only", without a word
+    (["encode", "c.obj", "-o", "out.psc.jsonl", "--merge-tolerance", "-1"],
+     "merge_tolerance must be a distance >= 0, got -1.0"),
+])
+def test_a_bad_geometry_option_is_named(tmp_path, command, problem):
+    (tmp_path / "c.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    code, _, err = run_cli(*[tmp_path / a if a.startswith(("c.", "out.")) else a
+                             for a in command])
+    assert code == 2 and problem in err and "Traceback" not in err, err
+    assert not any(tmp_path.glob("out.*"))
 
 
 def test_evaluate_names_what_is_wrong_with_the_samples_folder(tmp_path):

@@ -330,7 +330,7 @@ def test_missing_or_wrong_path_stops_with_one_line(case, tmp_path, data_paths):
     ("trainer.max_steps=0", "module.total_steps=0; expected >= 1, or -1 for no decay (it "
                             "follows trainer.max_steps)"),
     ("data.val_fraction=1.5", "data.val_fraction=1.5; expected 0 <= it < 1"),
-    ("data.penalties=[1,2]", "data.penalties: [1, 2] is not three numbers V E F >= 0"),
+    ("data.penalties=[1,2]", "data.penalties must be three finite numbers >= 0, got (1, 2)"),
     ("data.n_augment=-1", "data.n_augment=-1; expected >= 0 copies"),
     ("data.source.n_per_category=0",
      "data.source.n_per_category=0; expected >= 1 shape per category"),

@@ -54,6 +54,8 @@ def add_target(p) -> None:
 def check_target(args) -> None:
     if args.vertices is None and args.ratio is None:
         raise CLIError("give --vertices N or --ratio R")
+    if args.ratio is not None and not 0 <= args.ratio <= 1:
+        raise CLIError(f"--ratio must lie in [0, 1], got {args.ratio}")
 
 
 def gslim_settings(args):

@@ -60,6 +60,7 @@ class PreprocessSettings:
     shard_size: int = 256  # samples per tar shard
 
     def __post_init__(self):
+        from armesh.geometry.gslim import check_penalties
         from armesh.tokens.tokenizers import check_kind
 
         try:
@@ -67,9 +68,10 @@ class PreprocessSettings:
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
         check_augment_scale(self.augment_scale)
-        penalties = list(self.penalties)
-        if len(penalties) != 3 or not all(np.isfinite(p) and p >= 0 for p in penalties):
-            raise DataError(f"data.penalties: {penalties} is not three numbers V E F >= 0")
+        try:
+            check_penalties(self.penalties)
+        except ValueError as exc:
+            raise DataError(f"data.{exc}") from None
         if self.n_augment < 0:
             raise DataError(f"data.n_augment={self.n_augment}; expected >= 0 copies")
         if not 0 <= self.val_fraction < 1:

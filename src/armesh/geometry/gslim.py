@@ -49,12 +49,18 @@ from armesh.geometry.complex import SimplicialComplex, triangle_edges
 from armesh.geometry.psc import (PSC, Replay, Split, SplitArrays, SplitList, V0, V1, E0, E1,
                                  E2, E3, F0, F1, F2)
 
-__all__ = ["GSlimSettings", "Collapse", "GSlim", "ReferenceGSlim", "NativeGSlim", "encode",
-           "encode_with_ids", "simplify_to", "vertex_quadrics", "edge_penalty_weights",
-           "candidate_pairs"]
+__all__ = ["GSlimSettings", "check_penalties", "Collapse", "GSlim", "ReferenceGSlim",
+           "NativeGSlim", "encode", "encode_with_ids", "simplify_to", "vertex_quadrics",
+           "edge_penalty_weights", "candidate_pairs"]
 
 INF = float("inf")
 TIE_BREAKS = ("small-star", "short-edge", "none")
+
+
+def check_penalties(penalties) -> None:
+    """A ValueError unless `penalties` is the VEF weights: three finite numbers >= 0."""
+    if len(penalties) != 3 or any(not math.isfinite(p) or p < 0 for p in penalties):
+        raise ValueError(f"penalties must be three finite numbers >= 0, got {tuple(penalties)}")
 
 
 @dataclass(frozen=True)
@@ -69,8 +75,7 @@ class GSlimSettings:
     joggle: bool = True  # Qhull's QJ: robust on flat, collinear, duplicate, cospherical input
 
     def __post_init__(self):
-        if len(self.penalties) != 3 or any(not math.isfinite(p) or p < 0 for p in self.penalties):
-            raise ValueError(f"penalties must be three finite numbers >= 0, got {self.penalties}")
+        check_penalties(self.penalties)
         if self.tie_break not in TIE_BREAKS:
             raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}")
         if self.topology_penalty < 0:

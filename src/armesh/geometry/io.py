@@ -321,6 +321,8 @@ def clean(vertices, edges, triangles, *, merge_tolerance: float = 0.0, report=No
 def clean_with_map(vertices, edges, triangles, *, merge_tolerance: float = 0.0, report=None):
     """`clean`'s complex and, for every input vertex, its index in that complex (-1 for
     the vertices clean drops; merged duplicates share their representative's index)."""
+    if not merge_tolerance >= 0:  # NaN too
+        raise ValueError(f"merge_tolerance must be a distance >= 0, got {merge_tolerance}")
     report = report or LoadReport(path="<arrays>")
     report.input_vertices = len(vertices)
     points = edges[edges[:, 0] == edges[:, 1]][:, 0]
