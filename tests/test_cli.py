@@ -61,6 +61,10 @@ def test_demo(tmp_path):
     from armesh.geometry.examples import chair
 
     assert load(tmp_path / "chair_lod_100.obj", normalize=False)[0].n_vertices == chair().n_vertices
+    file = tmp_path / "chair_lod_100.obj"  # a file where the folder should be
+    code, _, err = run_cli("demo", "-o", file, "-q")
+    assert code == 2 and err.strip() == (f"armesh demo: error: {file}: not a folder (-o names "
+                                         "the folder the demo writes)")
 
 
 BAD_MESHES = {

@@ -70,6 +70,8 @@ def cmd_info(args):
 def cmd_demo(args):
     from armesh.geometry.examples import write_chair_demo
 
+    if Path(args.output).exists() and not Path(args.output).is_dir():
+        raise CLIError(f"{args.output}: not a folder (-o names the folder the demo writes)")
     for line in write_chair_demo(args.output, gslim_settings(args), progress=not args.quiet):
         print(line)
     print(f"wrote {args.output}/chair.psc.jsonl and the LOD series chair_lod_*.obj")
