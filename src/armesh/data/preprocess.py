@@ -63,15 +63,12 @@ class PreprocessSettings:
         from armesh.geometry.gslim import check_penalties
         from armesh.tokens.tokenizers import check_kind
 
-        try:
+        try:  # their messages start with the key's name
             check_kind(self.tokenizer)
-        except ValueError as exc:
-            raise DataError(f"data.{exc}") from None
-        check_augment_scale(self.augment_scale)
-        try:
             check_penalties(self.penalties)
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
+        check_augment_scale(self.augment_scale)
         if self.n_augment < 0:
             raise DataError(f"data.n_augment={self.n_augment}; expected >= 0 copies")
         if not 0 <= self.val_fraction < 1:

@@ -127,13 +127,12 @@ def shapenet_meshgpt(path, split: str = "train", categories=None, key="data.sour
         category = SHAPENET_SYNSETS.get(str(name)[:8], str(name).split("_")[0])
         if wanted is not None and category not in wanted:
             continue
-        v = np.asarray(v, dtype=np.float64).reshape(-1, 3)
         f = np.asarray(f, dtype=np.int64)
         triangles = np.concatenate([f[:, [0, k, k + 1]] for k in range(1, f.shape[1] - 1)]) \
             if f.ndim == 2 and f.shape[1] >= 3 else np.zeros((0, 3), np.int64)
         where = f"{key}={path}: shape {name}"
         try:  # NaN would first fail in a preprocessing worker, a negative index wrap
-            v, edges, triangles = check_arrays(v, None, triangles, where)
+            v, edges, triangles = check_arrays(v, None, triangles, where)  # float64 (N, 3)
             sc = clean(v, edges, triangles)
         except MeshError as exc:
             raise DataError(str(exc)) from None
