@@ -6,8 +6,10 @@ vertices (midpoint subdivisions of a shared mesh: flat regions, many exact ties)
 
 Each measurement runs in its own process (peak memory is that process's max RSS;
 libpsc may abort). "ours" is the encode of a loaded complex to a PSC object
-(gslim.encode: setup, Delaunay pairs, collapse loop, reverse replay); the Delaunay pairs
-between components (scipy's Qhull) also get their own column. libpsc gets our cleaned,
+(gslim.encode: setup, Delaunay pairs, collapse loop, reverse replay), timed after
+scipy.spatial's one-time import (its own line under the table); the candidate pairs of a
+multi-component mesh (edges plus Qhull's Delaunay pairs between components) also get
+their own column. libpsc gets our cleaned,
 normalized complex with its own recipe (1e-5 jitter, weighted boundary and sharp
 edges), capped at 60 s. fast-simplification (QSlim) reduces the same arrays to 1% of
 their vertices (it cannot reach one vertex). The ratio columns divide times of the same
@@ -64,18 +66,26 @@ def worker(method: str, name: str) -> dict:
     out = {"vertices": sc.n_vertices, "triangles": sc.n_triangles}
     if method in ("ours", "python"):
         from armesh.geometry import core
-        from armesh.geometry.gslim import _cross_component_pairs, encode
+        from armesh.geometry.gslim import candidate_pairs, encode
 
+        labels = sc.component_labels()
+        out["components"] = int(labels.max() + 1)
+        if labels.max() > 0:
+            # encode imports scipy.spatial lazily, for Qhull's pairs between components (the
+            # CLI starts faster); time that once-per-process import on its own, or it lands
+            # in the first multi-component encode. A one-component encode never imports it.
+            t0 = time.perf_counter()
+            import scipy.spatial  # noqa: F401
+
+            out["scipy_import"] = time.perf_counter() - t0
         with core.use("native" if method == "ours" else "python"):
             t0 = time.perf_counter()
             psc = encode(sc)
             out.update(seconds=time.perf_counter() - t0, splits=len(psc.splits))
-        labels = sc.component_labels()
-        out["components"] = int(labels.max() + 1)
         if method == "ours" and labels.max() > 0:
             t0 = time.perf_counter()
-            _cross_component_pairs(sc.vertices, labels, True)
-            out["qhull"] = time.perf_counter() - t0
+            candidate_pairs(sc)
+            out["pairs"] = time.perf_counter() - t0
         if method == "ours":
             out["lod_max_ms"] = slowest_lod_ms(psc, sc.n_vertices)
             out["loaded_lod_ms"] = slowest_lod_of_loaded_ms(psc, sc.n_vertices)
@@ -146,26 +156,34 @@ def ratio(a: dict, b: dict):
 
 def mesh_table(names) -> list[str]:
     lines = [
-        "| mesh | vertices | components | ours s | splits/s | Qhull s | lod max ms "
+        "| mesh | vertices | components | ours s | splits/s | pairs s | lod max ms "
         "| loaded lod max ms | peak MB "
         "| Python reference s | libpsc s | QSlim 1% s | ours / QSlim | Python / ours "
         "| libpsc / ours |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    imports = []
     for name in names:
         ours, ref, qslim = measure("ours", name), measure("python", name), measure("qslim", name)
         lib = measure("libpsc", name, timeout=LIBPSC_CAP)
         print(name, ours, ref, lib, qslim, flush=True)
+        imports.append(ours.get("scipy_import"))
         rate = ours["splits"] / ours["seconds"] if "seconds" in ours else None
         lines.append("| " + " | ".join([
             name, str(ours.get("vertices", "-")), str(ours.get("components", "-")),
-            fmt(ours.get("seconds")), fmt(rate, ".0f"), fmt(ours.get("qhull")),
+            fmt(ours.get("seconds")), fmt(rate, ".0f"), fmt(ours.get("pairs")),
             fmt(ours.get("lod_max_ms"), ".1f"), fmt(ours.get("loaded_lod_ms"), ".1f"),
             fmt(ours.get("peak_mb"), ".0f"),
             fmt(ref.get("seconds"), ".2f"),
             fmt(lib.get("seconds"), ".2f") if "failed" not in lib else lib["failed"],
             fmt(qslim.get("seconds")), ratio(ours, qslim), ratio(ref, ours),
             ratio(lib, ours)]) + " |")
+    imports = sorted(x for x in imports if x is not None)
+    if imports:
+        lines += ["", f"scipy.spatial's import, once per process and in none of the times "
+                  f"above: {imports[len(imports) // 2]:.3f} s (median of the {len(imports)} "
+                  "multi-component meshes' processes). A user's first multi-component "
+                  "encode in a process pays it; peak MB includes it there."]
     return lines
 
 

@@ -11,7 +11,10 @@ from pathlib import Path
 import grimp
 import pytest
 
-SRC = Path(__file__).resolve().parents[1] / "src" / "armesh"
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "armesh"
+# The experiment scripts are armesh's users too: what they need must be public.
+SCRIPTS = sorted((ROOT / "experiments").glob("*.py"))
 
 
 def strongly_connected(graph: dict) -> list[list[str]]:
@@ -81,7 +84,8 @@ def test_private_use_is_detected(tmp_path):
                                    "2: grammar._tri_labels"]
 
 
-@pytest.mark.parametrize("path", sorted(SRC.rglob("*.py")), ids=lambda p: str(p.relative_to(SRC)))
+@pytest.mark.parametrize("path", sorted(SRC.rglob("*.py")) + SCRIPTS,
+                         ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_private_names_across_modules(path):
     assert private_uses(path) == []
 
