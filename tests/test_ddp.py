@@ -1,5 +1,6 @@
 """Two ranks on the CPU (DDP's process group, gloo): they read disjoint parts of the shards,
-and a two-rank training run keeps SampleMetrics' schedule across a resume."""
+a spawned worker's group is released before it exits, and a two-rank training run keeps
+SampleMetrics' schedule across a resume."""
 
 import os
 
@@ -22,6 +23,35 @@ def _read(rank, world, directory, port, out):
         dist.all_gather_object(gathered, samples)
         if rank == 0:
             torch.save(gathered, out)
+    finally:
+        dist.destroy_process_group()
+
+
+def _teardown_in_worker(rank, port, out):
+    from test_model import tiny_info
+
+    from armesh.model.module import ARMeshLM
+
+    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=0, world_size=1)
+    ARMeshLM(tiny_info()).teardown("fit")
+    torch.save(dist.is_initialized(), out)
+
+
+def test_a_spawned_workers_gloo_group_is_released_and_the_main_ones_kept(tmp_path):
+    """ddp_spawn's workers exit after the module's teardown: their group is destroyed
+    while Python is alive. The main process's group may be the user's own: it stays."""
+    from armesh.model.module import release_spawned_gloo_group
+
+    port = 28500 + os.getpid() % 1000
+    out = tmp_path / "initialized.pt"
+    mp.spawn(_teardown_in_worker, args=(port, str(out)), nprocs=1, join=True)
+    assert torch.load(out) is False
+    release_spawned_gloo_group()  # no group at all: nothing to do
+    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port + 1}", rank=0,
+                            world_size=1)
+    try:
+        release_spawned_gloo_group()
+        assert dist.is_initialized()
     finally:
         dist.destroy_process_group()
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
 import time
 
 import lightning as L
 import torch
+import torch.distributed as dist
 import torch.nn.functional as F
 
 from armesh.model.checkpoint import CheckpointInfo, load_weights, save_info
@@ -45,6 +47,19 @@ def check_optimizer(**settings) -> None:
         ok, expected = OPTIMIZER_RULES[name]
         if not ok(value):
             raise ModelConfigError(f"module.{name}={value}; expected {expected}")
+
+
+def release_spawned_gloo_group() -> None:
+    """Destroy the gloo process group of a worker that ddp_spawn started: it exits next.
+
+    Lightning destroys only NCCL groups (at exit). A gloo group left to the interpreter's
+    exit can abort the rank: its worker threads still hold work while Python finalizes
+    ("terminate called without an active exception"): 12 of 80 two-rank CPU fits
+    without this, none of 80 with it (experiments/results/ddp_exit.md). A group of the
+    main process may be the user's own, so it is left alone."""
+    if (dist.is_available() and dist.is_initialized() and dist.get_backend() == "gloo"
+            and multiprocessing.parent_process() is not None):
+        dist.destroy_process_group()
 
 
 class ARMeshLM(L.LightningModule):
@@ -100,6 +115,9 @@ class ARMeshLM(L.LightningModule):
         loss, acc, n_tokens = self._step(batch)
         self.log("val/loss", loss, prog_bar=True, batch_size=max(1, n_tokens), sync_dist=True)
         self.log("val/acc", acc, batch_size=max(1, n_tokens), sync_dist=True)
+
+    def teardown(self, stage):
+        release_spawned_gloo_group()
 
     def configure_gradient_clipping(self, optimizer, gradient_clip_val=None,
                                     gradient_clip_algorithm=None):
