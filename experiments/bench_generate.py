@@ -4,8 +4,9 @@
 
 An untrained model of each size samples procedural-furniture-sized shapes (60 vertices,
 EOS not allowed earlier) with the demo tokenizer's vocabulary; batch 1 and
-batch 16/64. "grammar share" is the sampler's own time (Gumbel order, candidate checks
-against the grammar, bookkeeping) over the whole. Writes experiments/results/bench_generate.md;
+batch 16/64, after one untimed short draw per model. "grammar share" is the sampler's
+own time (Gumbel order, candidate checks against the grammar, bookkeeping) over the
+whole. Writes experiments/results/bench_generate.md;
 with --checkpoint (e.g. the demo's last.ckpt) the trained model and its tokenizer are
 measured instead, at batch 1 and 64, into bench_generate_trained.md.
 """
@@ -18,6 +19,15 @@ import time
 import torch
 
 from _shared import ROOT, machine
+
+
+def warm_up(model, tokenizer, n_categories=0):
+    """One untimed short draw: the first call of a process pays one-time costs (thread
+    pools, kernel selection, the kind masks' first build) that no later shape does."""
+    from armesh.generate.sampler import SampleSettings, sample
+
+    sample(model, tokenizer, 1, SampleSettings(max_vertices=10, seed=1),
+           category=0 if n_categories else None, n_categories=n_categories)
 
 
 def run(name, model, tokenizer, batch, n_categories=0):
@@ -61,6 +71,7 @@ def trained(checkpoint):
 
     model, tokenizer, info = load_checkpoint(checkpoint)
     n_categories = info.n_categories
+    warm_up(model, tokenizer, n_categories)
     rows = [run("demo (trained)", model, tokenizer, b, n_categories) for b in (1, 64)]
     write(rows, ROOT / "experiments" / "results" / "bench_generate_trained.md",
           f"Generation speed (CPU, trained checkpoint {checkpoint})", tokenizer.vocab_size)
@@ -86,6 +97,7 @@ def main():
                                ("paper 12x768", dict(n_layer=12, n_head=12, n_embd=768), (1, 16))):
         torch.manual_seed(0)
         model = GPT(GPTConfig(vocab_size=tokenizer.vocab_size, max_seq_len=4096, **cfg)).eval()
+        warm_up(model, tokenizer)
         rows += [run(name, model, tokenizer, batch) for batch in batches]
     write(rows, ROOT / "experiments" / "results" / "bench_generate.md",
           "Generation speed (CPU, untrained models, constrained sampler)", tokenizer.vocab_size)
