@@ -22,6 +22,9 @@ trainer:
   max_steps: 550
   val_check_interval: 150
   limit_val_batches: 2
+callbacks:
+  checkpoint:
+    save_top_k: 0        # the collection is all training (no val split to rank by): last.ckpt only
 module:
   lr: 1.0e-3
   warmup_steps: 20
