@@ -9,11 +9,10 @@ libpsc may abort). "ours" is the encode of a loaded complex to a PSC object
 (gslim.encode: setup, Delaunay pairs, collapse loop, reverse replay), timed after
 scipy.spatial's one-time import (its own line under the table); the candidate pairs of a
 multi-component mesh (edges plus Qhull's Delaunay pairs between components) also get
-their own column. libpsc gets our cleaned,
-normalized complex with its own recipe (1e-5 jitter, weighted boundary and sharp
-edges), capped at 60 s. fast-simplification (QSlim) reduces the same arrays to 1% of
-their vertices (it cannot reach one vertex). The ratio columns divide times of the same
-run on the same machine. Writes experiments/results/bench_gslim.md.
+their own column. libpsc gets our cleaned, normalized complex with its own recipe (1e-5
+jitter, weighted boundary and sharp edges), capped at 60 s. fast-simplification (QSlim)
+reduces the same arrays to 1% of their vertices (it cannot reach one vertex). The ratio
+columns divide times of the same run on the same machine. Writes experiments/results/bench_gslim.md.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ does) and without it; for ARMeshLM and for a bare one-layer LightningModule.
     python experiments/ddp_exit.py [--fits 40]
 
 Each fit is 3 steps in a fresh `Trainer(strategy="ddp_spawn", devices=2)`: ARMeshLM is a
-tiny model (2 x 64) on random packed batches; the bare module a 64 x 64 linear layer. A
+tiny model (2 x 64) on random packed batches; the bare module a 32 x 32 linear layer. A
 fit fails when `mp.spawn` reports a rank that died (SIGABRT: "terminate called without an
 active exception"). The arms alternate, so host load falls on all alike. Writes
 experiments/results/ddp_exit.md.
@@ -20,6 +20,7 @@ import warnings
 
 import lightning as L
 import torch
+from torch.multiprocessing import ProcessExitedException
 from torch.utils.data import DataLoader, Dataset
 
 from armesh.model.checkpoint import CheckpointInfo
@@ -84,8 +85,8 @@ def one_fit(cls) -> bool:
                         enable_model_summary=False, num_sanity_val_steps=0)
     try:
         trainer.fit(tiny_module(cls), DataLoader(RandomPacked(), batch_size=4))
-    except Exception as exc:  # mp.spawn's ProcessExitedException names the signal
-        print(f"  {cls.__name__}: {str(exc)[:80]}", flush=True)
+    except ProcessExitedException as exc:  # a rank died by a signal; a rank's error raises
+        print(f"  {cls.__name__}: {exc}", flush=True)
         return False
     return True
 
