@@ -1,7 +1,9 @@
 """Loading, cleaning, normalizing and saving simplicial complexes.
 
 Formats: OBJ (`v`, `f`, `l`, `p`; polygons fan-triangulated from their first corner),
-OFF (own reader: polygons of any size), PLY, STL, GLB/GLTF (through trimesh). Saving:
+OFF (own reader: polygons of any size), STL and ASCII PLY (own readers, in `stl` and
+`ply`: a file cut short is an error, not fewer triangles), binary PLY and GLB/GLTF
+(through trimesh, which checks their lengths). Saving:
 OBJ keeps isolated edges (`l`) and isolated points (`p`); PLY stores triangles only.
 
 Cleanup on load, in this order:
@@ -26,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from armesh.errors import InputError
-from armesh.geometry import core
+from armesh.geometry import core, ply, stl
 from armesh.geometry.complex import SimplicialComplex, canonical_rows
 
 __all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "clean",
@@ -144,6 +146,11 @@ def read_arrays(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             return _read_obj(path)
         if suffix == ".off":
             return _read_off(path)
+        if suffix == ".stl":
+            vertices, triangles = stl.read(path.read_bytes())
+            return _as_arrays(vertices, [], triangles)
+        if suffix == ".ply":
+            return _read_ply(path)
         return _read_with_trimesh(path)
     except MeshError:
         raise
@@ -232,6 +239,15 @@ def _read_off(path):
     except IndexError:
         raise MeshError(f"{path}: truncated OFF file") from None
     return _as_arrays(coords.reshape(-1, 3), [], triangles)
+
+
+def _read_ply(path):
+    data = path.read_bytes()
+    fmt, _, _ = ply.read_header(data)
+    if fmt == "ascii":
+        vertices, triangles = ply.read_ascii(data)
+        return _as_arrays(vertices, [], triangles)
+    return _read_with_trimesh(path)
 
 
 def _read_with_trimesh(path):
