@@ -1,4 +1,4 @@
-"""Reading speed of the file formats armesh reads itself (ASCII PLY, binary and ASCII STL)
+"""Reading speed of the file formats armesh reads itself (OFF, ASCII PLY, binary and ASCII STL)
 against trimesh, on shared meshes exported by trimesh.
 
     python experiments/bench_readers.py [--meshes suzanne stanford-bunny] [--repeats 7]
@@ -17,7 +17,8 @@ from pathlib import Path
 
 from _shared import MESH_DIR, ROOT, machine
 
-FORMATS = (("ASCII PLY", ".ply", {"file_type": "ply", "encoding": "ascii"}),
+FORMATS = (("OFF", ".off", {"file_type": "off"}),
+           ("ASCII PLY", ".ply", {"file_type": "ply", "encoding": "ascii"}),
            ("binary STL", ".stl", {"file_type": "stl"}),
            ("ASCII STL", ".stl", {"file_type": "stl_ascii"}))
 

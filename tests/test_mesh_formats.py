@@ -1,5 +1,6 @@
-"""The STL and ASCII PLY readers: the same arrays as trimesh where a file is whole, and an
-error naming the file wherever it is cut short (trimesh returns fewer elements there)."""
+"""The OFF, STL and ASCII PLY readers: the same arrays as trimesh (or as the OBJ reader)
+where a file is whole, and an error naming the file wherever it is cut short (trimesh
+returns fewer elements there)."""
 
 import numpy as np
 import pytest
@@ -171,3 +172,71 @@ def test_an_ascii_stl_of_two_solids_in_any_case_reads_every_facet(tmp_path):
     both = read_arrays(tmp_path / "both.stl")[0]
     parts = [read_arrays(tmp_path / name)[0] for name in ("box.stl", "other.stl")]
     assert len(both) == 3 * 13 and np.array_equal(both, np.concatenate(parts))
+
+
+OFF_VERTICES = ["0 0 0", "1 0 0", "0 1 0", "1 1 0", "0.5 2 0"]
+OFF_FACES = ["4 0 1 3 2", "3 2 3 4"]
+OBJ_TWIN = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nv 0.5 2 0\nf 1 2 4 3\nf 3 4 5\n"
+
+
+def off_text(keyword="OFF", extra="", face_extra=("", ""), counts_line=True):
+    head = f"{keyword}\n5 2 0\n" if counts_line else f"{keyword} 5 2 0\n"
+    vertices = "".join(f"{v}{extra}\n" for v in OFF_VERTICES)
+    faces = "".join(f"{f}{c}\n" for f, c in zip(OFF_FACES, face_extra))
+    return head + vertices + faces
+
+
+@pytest.mark.parametrize("text", [
+    off_text(),
+    off_text("NOFF", " 0 0 1"),
+    off_text("COFF", " 255 0 0 255"),
+    off_text("COFF", " 1.0 0.5 0.0"),
+    off_text("STOFF", " 0.25 0.75"),
+    off_text("CNOFF", " 0 0 1 0.1 0.2 0.3 1.0"),
+    off_text(face_extra=(" 255 0 0", " 0.1 0.2 0.3 0.4")),
+    off_text(face_extra=(" 7", "")),
+    off_text(counts_line=False),
+    off_text().replace("OFF\n5", "OFF5"),  # ModelNet's glued header
+    off_text().replace("OFF\n", ""),  # the keyword is optional
+    off_text().replace("0 0 0\n1 0 0\n0 1 0\n", "0 0 0 1 0 0\n0 1 0\n"),  # a stream
+    "# a comment\n" + off_text().replace("\n3 2", "\n\n# faces\n3 2").replace(
+        "1 1 0\n", "1 1 0  # the fourth\n"),
+], ids=["plain", "normals", "rgba255", "rgb01", "texture", "all", "face-rgb", "face-index",
+        "one-line-header", "modelnet", "no-keyword", "stream", "comments"])
+def test_off_variants_read_as_the_obj_reader_reads_their_twin(tmp_path, text):
+    (tmp_path / "m.off").write_text(text)
+    (tmp_path / "m.obj").write_text(OBJ_TWIN)
+    for got, want in zip(read_arrays(tmp_path / "m.off"), read_arrays(tmp_path / "m.obj")):
+        assert np.array_equal(got, want)
+
+
+def test_every_cut_of_an_off_file_at_a_line_end_is_an_error(tmp_path):
+    lines = off_text("COFF", " 255 0 0 255").splitlines(keepends=True)
+    path = tmp_path / "cut.off"
+    for cut in range(1, len(lines)):
+        path.write_text("".join(lines[:cut]))
+        with pytest.raises(MeshError, match="truncated") as info:
+            load(path)
+        assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("text,needle", [
+    (off_text() + "3 0 1 2\n", "1 line after the last face the header declares"),
+    (off_text().replace("4 0 1 3 2", "2 0 1"), "a face with 2 corners"),
+    (off_text().replace("4 0 1 3 2", "4 0 1 3"), "a face of 4 corners lists 3"),
+    (off_text().replace("4 0 1 3 2", "4 0 1 3 2 1 1 1 1 1"), "5 values after a face's 4"),
+    (off_text().replace("4 0 1 3 2", "4 0 1 3 x"), "must be integers"),
+    (off_text().replace("1 1 0", "1 x 0"), "vertex value is not a number"),
+    (off_text("COFF"), "a colored vertex needs 6 or more values"),
+    (off_text().replace("0 0 0\n", "0 0 0 7\n"), "the vertices end inside the line"),
+    (off_text("4OFF"), "4OFF files"),
+    (off_text("MOFF"), "not an OFF header"),
+    (off_text().replace("5 2 0", "5 two 0"), "expected the counts"),
+], ids=["extra-line", "two-corners", "short-face", "long-face", "face-word", "vertex-word",
+        "colorless-coff", "stream-misfit", "4d", "keyword", "counts"])
+def test_broken_off_files_are_named(tmp_path, text, needle):
+    path = tmp_path / "bad.off"
+    path.write_text(text)
+    with pytest.raises(MeshError, match=needle) as info:
+        load(path)
+    assert str(path) in str(info.value)

@@ -1,7 +1,7 @@
 """Loading, cleaning, normalizing and saving simplicial complexes.
 
 Formats: OBJ (`v`, `f`, `l`, `p`; polygons fan-triangulated from their first corner),
-OFF (own reader: polygons of any size), STL and ASCII PLY (own readers, in `stl` and
+OFF with its [ST][C][N] variants, STL and ASCII PLY (own readers, in `off`, `stl` and
 `ply`: a file cut short is an error, not fewer triangles), binary PLY and GLB/GLTF
 (through trimesh, which checks their lengths). Saving:
 OBJ keeps isolated edges (`l`) and isolated points (`p`); PLY stores triangles only.
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from armesh.errors import InputError
-from armesh.geometry import core, ply, stl
+from armesh.geometry import core, off, ply, stl
 from armesh.geometry.complex import SimplicialComplex, canonical_rows
 
 __all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "clean",
@@ -145,7 +145,8 @@ def read_arrays(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if suffix == ".obj":
             return _read_obj(path)
         if suffix == ".off":
-            return _read_off(path)
+            vertices, triangles = off.read(path.read_text(encoding="utf-8", errors="replace"))
+            return _as_arrays(vertices, [], triangles)
         if suffix == ".stl":
             vertices, triangles = stl.read(path.read_bytes())
             return _as_arrays(vertices, [], triangles)
@@ -213,32 +214,6 @@ def _read_obj_reference(path):
                 raise MeshError(f"{path}:{line_no}: malformed '{kind}' line: "
                                 f"{line.strip()[:80]!r}") from None
     return _as_arrays(vertices, edges, triangles)
-
-
-def _read_off(path):
-    with open(path, "r", encoding="utf-8", errors="replace") as f:
-        tokens = [t for line in f for t in line.split("#", 1)[0].split()]
-    if not tokens or not tokens[0].upper().endswith("OFF"):
-        raise MeshError(f"{path}: missing OFF header")
-    pos = 1
-    try:
-        n_v, n_f = int(tokens[pos]), int(tokens[pos + 1])
-        pos += 3
-        coords = np.array(tokens[pos:pos + 3 * n_v], dtype=np.float64)
-        if len(coords) != 3 * n_v:
-            raise MeshError(f"{path}: truncated: expected {n_v} vertices")
-        pos += 3 * n_v
-        triangles = []
-        for face in range(n_f):
-            k = int(tokens[pos])
-            idx = [int(t) for t in tokens[pos + 1:pos + 1 + k]]
-            if len(idx) != k:
-                raise MeshError(f"{path}: truncated inside face {face}")
-            pos += 1 + k
-            triangles.extend((idx[0], idx[j], idx[j + 1]) for j in range(1, k - 1))
-    except IndexError:
-        raise MeshError(f"{path}: truncated OFF file") from None
-    return _as_arrays(coords.reshape(-1, 3), [], triangles)
 
 
 def _read_ply(path):
