@@ -2,6 +2,8 @@
 where a file is whole, and an error naming the file wherever it is cut short (trimesh
 returns fewer elements there)."""
 
+import warnings
+
 import numpy as np
 import pytest
 import trimesh
@@ -240,3 +242,47 @@ def test_broken_off_files_are_named(tmp_path, text, needle):
     with pytest.raises(MeshError, match=needle) as info:
         load(path)
     assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("suffix,options", [
+    (".off", {"file_type": "off"}), (".ply", {"file_type": "ply", "encoding": "ascii"}),
+    (".stl", {"file_type": "stl"}), (".stl", {"file_type": "stl_ascii"}),
+], ids=["off", "ply", "stl", "stl-ascii"])
+def test_a_mangled_file_gives_a_mesh_or_a_mesh_error_and_nothing_else(tmp_path, suzanne,
+                                                                        suffix, options):
+    """Bytes cut, inserted and overwritten at random (a fixed seed): never another
+    exception, and never a warning (a NaN is `check_arrays`' to name)."""
+    rng = np.random.default_rng(0)
+    original = exported(suzanne, **options)
+    alphabet = np.frombuffer(b" \n0123456789-.eEnaNfoOsSlLidvx#\x00\xff", dtype=np.uint8)
+    path = tmp_path / f"mangled{suffix}"
+    for _ in range(150):
+        data = bytearray(original)
+        for _ in range(int(rng.integers(1, 4))):
+            at = int(rng.integers(len(data) if rng.random() < 0.7 else min(len(data), 300)))
+            kind = rng.random()
+            if kind < 0.3:
+                del data[at:at + int(rng.integers(1, 40))]
+            elif kind < 0.7:
+                data[at:at] = rng.choice(alphabet, int(rng.integers(1, 5))).tobytes()
+            else:
+                data = data[:at] or bytearray(b"x")
+        path.write_bytes(bytes(data))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            try:
+                load(path)
+            except MeshError:
+                pass
+
+
+def test_a_signalling_nan_in_a_binary_stl_is_named_without_a_warning(tmp_path):
+    records = np.zeros(1, dtype=[("normal", "<f4", 3), ("corners", "<u4", (3, 3)),
+                                 ("attribute", "<u2")])
+    records["corners"] = 0x7F800001  # float32 signalling NaN: its cast to float64 warns
+    path = tmp_path / "snan.stl"
+    path.write_bytes(bytes(80) + np.uint32(1).tobytes() + records.tobytes())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(MeshError, match="NaN or infinite"):
+            load(path)

@@ -28,7 +28,8 @@ def read(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     else:
         corners = _binary_corners(data, declared)
     triangles = np.arange(len(corners) * 3, dtype=np.int64).reshape(-1, 3)
-    return corners.reshape(-1, 3).astype(np.float64), triangles
+    with np.errstate(invalid="ignore"):  # a signalling NaN: `io.check_arrays` names it
+        return corners.reshape(-1, 3).astype(np.float64), triangles
 
 
 def _declared_triangles(data: bytes) -> int | None:
