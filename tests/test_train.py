@@ -334,12 +334,59 @@ def test_missing_or_wrong_path_stops_with_one_line(case, tmp_path, data_paths):
     ("data.n_augment=-1", "data.n_augment=-1; expected >= 0 copies"),
     ("data.source.n_per_category=0",
      "data.source.n_per_category=0; expected >= 1 shape per category"),
+    # the callbacks are built after the preprocessing, and SampleAtEnd's settings used
+    # after the whole run, unless they are built first
+    ("callbacks.sample_at_end.n_samples=abc",
+     "callbacks.sample_at_end: n_samples='abc'; expected an integer"),
+    ("data.vocab_size=16k", "data.vocab_size='16k'; expected an integer"),
 ])
 def test_a_bad_setting_stops_with_one_line_before_preprocessing(override, line, tmp_path):
     proc = run_train(tmp_path, "+experiment=demo", override)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
     assert proc.stderr.strip().splitlines()[-1] == f"armesh.train: error: {line}"
     assert not (tmp_path / "data" / "cache").exists()
+
+
+# a value of the wrong type (Hydra reads 16k as a string) is refused with its key before
+# any preprocessing, not met as a TypeError by the first arithmetic on it
+MISTYPED = {
+    "data.vocab_size=16k": "data.vocab_size='16k'; expected an integer",
+    "data.val_fraction=abc": "data.val_fraction='abc'; expected a number",
+    "data.penalties=abc": "data.penalties='abc'; expected a list",
+    "data.augment_scale=[a,b]": "data.augment_scale: ['a', 'b'] is not a range",
+    "data.rows_per_batch=abc": "data.rows_per_batch='abc'; expected an integer",
+    "data.filter_categories=chair": "data.filter_categories='chair'; expected a list or null",
+    "data.source.n_per_category=1.5": "data.source.n_per_category=1.5; expected an integer",
+    "model.n_layer=abc": "model.n_layer='abc'; expected an integer",
+    "model.grammar_state=yes": "model.grammar_state='yes'; expected true or false",
+    "module.lr=abc": "module.lr='abc'; expected a number",
+    "module.warmup_steps=1.5": "module.warmup_steps=1.5; expected an integer",
+    "module.betas=[0.9,1.5]": "module.betas=[0.9, 1.5]; expected two numbers in [0, 1)",
+    "sampling.top_p=abc": "sampling: top_p='abc'; expected a number or null",
+    "seed=abc": "seed='abc'; expected an integer",
+    "callbacks.sample_at_end.n_samples=abc":
+        "callbacks.sample_at_end: n_samples='abc'; expected an integer",
+    "callbacks.sample_at_end.ratios=[0.5,2]":
+        "callbacks.sample_at_end: ratios=[0.5, 2]; expected a list of fractions in (0, 1]",
+}
+
+
+@pytest.mark.parametrize("override", sorted(MISTYPED))
+def test_a_mistyped_setting_is_named_before_any_preprocessing(override, tmp_path):
+    from armesh.errors import InputError
+    from armesh.train import build_callbacks, build_datamodule, check_settings
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=["+experiment=demo", override])
+    with open_dict(cfg):
+        cfg.paths.root = cfg.paths.output = str(tmp_path)
+    with pytest.raises(Exception) as info:  # Hydra wraps the data module's own error
+        check_settings(cfg)
+        build_callbacks(cfg)
+        next(build_datamodule(cfg).shapes())  # the source is read lazily
+    error = info.value if isinstance(info.value, InputError) else info.value.__cause__
+    assert isinstance(error, InputError) and MISTYPED[override] in str(error), info.value
+    assert not (tmp_path / "data").exists()
 
 
 def test_a_wrong_path_stops_before_torch_is_imported(tmp_path):

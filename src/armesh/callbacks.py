@@ -19,8 +19,36 @@ from pathlib import Path
 
 import lightning as L
 
-__all__ = ["SampleMetrics", "SampleAtEnd", "TimeBudget", "sample_module",
-           "validation_references"]
+from armesh.errors import InputError, type_problem
+
+__all__ = ["SampleMetrics", "SampleAtEnd", "TimeBudget", "CallbackConfigError",
+           "sample_module", "validation_references"]
+
+
+class CallbackConfigError(InputError):
+    """A callback setting that cannot be used (`armesh.train` names the callback)."""
+
+
+def check_arguments(*checks) -> None:
+    """Each check is (name, value, type, rule or None, the rule in words): the type
+    first, then the rule, so that a mistyped value is refused in the constructor, before
+    the preprocessing and training that come before the callback's first use."""
+    for name, value, hint, rule, words in checks:
+        problem = type_problem(name, value, hint)
+        if problem:
+            raise CallbackConfigError(problem)
+        if rule is not None and value is not None and not rule(value):
+            raise CallbackConfigError(f"{name}={value!r}; expected {words}")
+
+
+def at_least(least):
+    return lambda value: value >= least
+
+
+def ratio_check(ratios):
+    return ("ratios", ratios, list, lambda r: len(r) > 0 and all(
+        type_problem("", x, float) is None and 0 < x <= 1 for x in r),
+        "a list of fractions in (0, 1]")
 
 
 def sample_module(pl_module, n: int, seed: int = 0, **settings):
@@ -56,6 +84,15 @@ class SampleMetrics(L.Callback):
                  n_reference: int = 64, ratios=(0.1, 0.2, 0.5, 1.0),
                  max_vertices: int | None = None, max_tokens: int | None = None,
                  points: int = 2048, seed: int = 0, output_dir: str | None = None):
+        check_arguments(("every_n_validations", every_n_validations, int, at_least(1), ">= 1"),
+                        ("n_samples", n_samples, int, at_least(1), ">= 1"),
+                        ("n_reference", n_reference, int, at_least(1), ">= 1"),
+                        ratio_check(ratios),
+                        ("max_vertices", max_vertices, int | None, at_least(1), ">= 1 or null"),
+                        ("max_tokens", max_tokens, int | None, at_least(2), ">= 2 or null"),
+                        ("points", points, int, at_least(1), ">= 1"),
+                        ("seed", seed, int, None, ""),
+                        ("output_dir", output_dir, str | None, None, ""))
         self.every_n_validations, self.n_samples = every_n_validations, n_samples
         self.n_reference = n_reference
         self.ratios, self.max_vertices, self.max_tokens = tuple(ratios), max_vertices, max_tokens
@@ -133,6 +170,11 @@ class SampleAtEnd(L.Callback):
     def __init__(self, output_dir: str, n_samples: int = 32, seed: int = 0,
                  ratios=(0.1, 0.2, 0.5, 1.0), max_tokens: int | None = None,
                  pictures: bool = True):
+        check_arguments(("output_dir", output_dir, str, None, ""),
+                        ("n_samples", n_samples, int, at_least(1), ">= 1"),
+                        ("seed", seed, int, None, ""), ratio_check(ratios),
+                        ("max_tokens", max_tokens, int | None, at_least(2), ">= 2 or null"),
+                        ("pictures", pictures, bool, None, ""))
         self.output_dir, self.n_samples, self.seed = output_dir, n_samples, seed
         self.ratios, self.max_tokens, self.pictures = tuple(ratios), max_tokens, pictures
 
@@ -167,9 +209,10 @@ class TimeBudget(L.Callback):
 
     def __init__(self, minutes: float, measure_steps: int = 50, skip_steps: int = 10,
                  margin: float = 0.1):
-        if minutes <= 0 or measure_steps < 1 or skip_steps < 0 or not 0 <= margin < 1:
-            raise ValueError("TimeBudget needs minutes > 0, measure_steps >= 1, "
-                             "skip_steps >= 0 and 0 <= margin < 1")
+        check_arguments(("minutes", minutes, float, lambda v: v > 0, "> 0"),
+                        ("measure_steps", measure_steps, int, at_least(1), ">= 1"),
+                        ("skip_steps", skip_steps, int, at_least(0), ">= 0"),
+                        ("margin", margin, float, lambda v: 0 <= v < 1, "in [0, 1)"))
         self.seconds, self.margin = minutes * 60.0, margin
         self.measure_steps, self.skip_steps = measure_steps, skip_steps
         self.planned_steps: int | None = None

@@ -13,9 +13,9 @@ import os
 from importlib.resources import files
 from pathlib import Path
 
-__all__ = ["CONF_DIR", "compose", "build_datamodule", "check_data_path", "check_pretrained",
-           "path_problem", "check_settings", "checkpoint_info", "cpu_has_native_bf16",
-           "fit_precision_to_cpu", "train", "main"]
+__all__ = ["CONF_DIR", "compose", "build_callbacks", "build_datamodule", "check_data_path",
+           "check_pretrained", "path_problem", "check_settings", "checkpoint_info",
+           "cpu_has_native_bf16", "fit_precision_to_cpu", "train", "main"]
 
 CONF_DIR = str(files("armesh.conf"))
 
@@ -124,6 +124,11 @@ def check_settings(cfg) -> None:
     from armesh.model.module import OPTIMIZER_RULES, check_optimizer
     from armesh.model.network import GPTConfig
 
+    from armesh.errors import InputError, type_problem
+
+    problem = type_problem("seed", cfg.get("seed", 0), int)
+    if problem:
+        raise InputError(problem)
     # the cache decides the real vocabulary; any positive size checks the rest
     GPTConfig.from_dict({**OmegaConf.to_container(cfg.model, resolve=True), "vocab_size": 1})
     module = OmegaConf.to_container(cfg.module, resolve=True)
@@ -134,6 +139,25 @@ def check_settings(cfg) -> None:
         SampleSettings(**given)
     except SamplingError as exc:
         raise SamplingError(f"sampling: {exc}") from None
+
+
+def build_callbacks(cfg) -> list:
+    """The run's callbacks; an unusable setting of one (an InputError its constructor
+    raises, which Hydra's instantiate wraps) names its key, as `callbacks.NAME: ...`."""
+    import hydra
+
+    from armesh.errors import input_error_of
+
+    callbacks = []
+    for name, node in (cfg.get("callbacks") or {}).items():
+        try:
+            callbacks.append(hydra.utils.instantiate(node))
+        except Exception as exc:  # re-raised unless it names a bad input
+            cause = input_error_of(exc)
+            if cause is None:
+                raise
+            raise type(cause)(f"callbacks.{name}: {cause}") from None
+    return callbacks
 
 
 def build_datamodule(cfg):
@@ -263,6 +287,7 @@ def train(cfg):
 
     fit_precision_to_cpu(cfg)
     check_settings(cfg)
+    callbacks = build_callbacks(cfg)  # before the preprocessing: a bad setting stops here
     datamodule = build_datamodule(cfg)
     check_pretrained(cfg)  # before the preprocessing, which can take hours
     L.seed_everything(cfg.seed, workers=True)
@@ -271,7 +296,6 @@ def train(cfg):
     # a partial: the contract is an object, which Hydra would merge into the config
     lit = hydra.utils.instantiate(cfg.module, _partial_=True)(info=checkpoint_info(cfg, datamodule))
     logger = hydra.utils.instantiate(cfg.logger) if cfg.get("logger") else False
-    callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     trainer = hydra.utils.instantiate(cfg.trainer, logger=logger or False, callbacks=callbacks)
     ckpt = cfg.ckpt_path
     if ckpt == "last":

@@ -26,6 +26,7 @@ except ImportError:  # the data code itself does not need Lightning
 from armesh.data.preprocess import (ORIGINAL_SUFFIX, PreprocessSettings, ShardError, cache_dir,
                                     preprocess, read_meta, verify_shards)
 from armesh.data.sources import DataError
+from armesh.errors import type_problem
 from armesh.tokens.state import N_STATE, id_states
 
 __all__ = ["TokenShards", "pack_rows", "decoded_records", "decoded_shapes", "cache_tokenizer",
@@ -237,6 +238,14 @@ class ARMeshDataModule(_Base):
                  preprocess_workers=1, cache_root="data/cache", seed=0, grammar_state=False,
                  **settings):
         super().__init__()
+        for name, value, hint in (("context", context, int),
+                                  ("rows_per_batch", rows_per_batch, int),
+                                  ("num_workers", num_workers, int),
+                                  ("preprocess_workers", preprocess_workers, int),
+                                  ("filter_categories", filter_categories, list | None)):
+            problem = type_problem(f"data.{name}", value, hint)
+            if problem:
+                raise DataError(problem)
         self.settings = PreprocessSettings(source=dict(source), categories=list(categories),
                                            seed=seed, **settings)
         self.cache_root, self.context, self.rows = cache_root, context, rows_per_batch

@@ -31,6 +31,7 @@ import numpy as np
 from armesh import __version__
 from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
+from armesh.errors import field_type_problem, type_problem
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
            "check_augment_scale", "shape_encoder", "verify_shards", "ShardError",
@@ -63,6 +64,9 @@ class PreprocessSettings:
         from armesh.geometry.gslim import check_penalties
         from armesh.tokens.tokenizers import check_kind
 
+        problem = field_type_problem(self, "data.")
+        if problem:
+            raise DataError(problem)
         try:  # their messages start with the key's name
             check_kind(self.tokenizer)
             check_penalties(self.penalties)
@@ -120,7 +124,8 @@ def coordinate_bound(n_augment: int) -> float:
 def check_augment_scale(scale, name: str = "data.augment_scale") -> None:
     """A DataError naming `name` unless `scale` is a range [low, high], 0 < low <= high."""
     scale = list(scale)
-    if len(scale) != 2 or not 0 < scale[0] <= scale[1]:
+    numbers = all(type_problem(name, x, float) is None for x in scale)
+    if len(scale) != 2 or not numbers or not 0 < scale[0] <= scale[1]:
         raise DataError(f"{name}: {scale} is not a range [low, high] with 0 < low <= high")
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armesh.errors import InputError
+from armesh.errors import InputError, type_problem
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.io import (MESH_SUFFIXES, MeshError, check_arrays, clean, load,
                                 normalize_unit_cube)
@@ -60,6 +60,9 @@ def _counts(n_per_category, wanted) -> dict:
     lamp: 2000}, to give the category a model learns worst more of the data; 0 leaves a
     category out)."""
     if not hasattr(n_per_category, "keys"):
+        problem = type_problem("data.source.n_per_category", n_per_category, int)
+        if problem:
+            raise DataError(f"{problem} (or a mapping category -> integer)")
         if int(n_per_category) < 1:
             raise DataError(f"data.source.n_per_category={n_per_category}; expected >= 1 "
                             "shape per category")
@@ -71,6 +74,11 @@ def _counts(n_per_category, wanted) -> dict:
     if problems:
         raise DataError("data.source.n_per_category: a mapping must give a count for each of "
                         f"{', '.join(wanted)}; {'; '.join(problems)}")
+    for category in wanted:
+        problem = type_problem(f"data.source.n_per_category.{category}",
+                               n_per_category[category], int)
+        if problem:
+            raise DataError(problem)
     counts = {category: int(n_per_category[category]) for category in wanted}
     if min(counts.values()) < 0 or not sum(counts.values()):
         raise DataError(f"data.source.n_per_category: {counts}; expected >= 0 shapes per "

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from armesh.errors import InputError
+from armesh.errors import InputError, field_type_problem
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.psc import PSC
 from armesh.tokens.faces import prefix_count
@@ -78,6 +78,9 @@ class SampleSettings:
     canonical: bool = True
 
     def __post_init__(self):
+        problem = field_type_problem(self)
+        if problem:
+            raise SamplingError(problem)
         if self.temperature <= 0:
             raise SamplingError("temperature must be > 0")
         if self.geometry_temperature is not None and self.geometry_temperature <= 0:

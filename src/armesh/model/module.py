@@ -11,6 +11,7 @@ import torch
 import torch.distributed as dist
 import torch.nn.functional as F
 
+from armesh.errors import type_problem
 from armesh.model.checkpoint import CheckpointInfo, load_weights, save_info
 from armesh.model.network import GPT, GPTConfig, ModelConfigError, maybe_compile
 
@@ -28,6 +29,8 @@ def warmup_cosine(step: int, warmup: int, total: int, min_ratio: float) -> float
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+OPTIMIZER_TYPES = {"lr": float, "weight_decay": float, "warmup_steps": int, "total_steps": int,
+                   "min_lr_ratio": float, "grad_clip": float | None, "betas": list}
 # each optimizer setting's rule, as a test and the words for its message
 OPTIMIZER_RULES = {
     "lr": (lambda v: v > 0, "> 0"),
@@ -37,6 +40,8 @@ OPTIMIZER_RULES = {
                     ">= 1, or -1 for no decay (it follows trainer.max_steps)"),
     "min_lr_ratio": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "grad_clip": (lambda v: v is None or v >= 0, ">= 0, or null for none"),
+    "betas": (lambda v: len(v) == 2 and all(type_problem("", b, float) is None and 0 <= b < 1
+                                            for b in v), "two numbers in [0, 1)"),
 }
 
 
@@ -45,6 +50,9 @@ def check_optimizer(**settings) -> None:
     would say "Invalid learning rate" from inside the optimizer, without the key)."""
     for name, value in settings.items():
         ok, expected = OPTIMIZER_RULES[name]
+        problem = type_problem(f"module.{name}", value, OPTIMIZER_TYPES[name])
+        if problem:
+            raise ModelConfigError(problem)
         if not ok(value):
             raise ModelConfigError(f"module.{name}={value}; expected {expected}")
 
@@ -72,7 +80,8 @@ class ARMeshLM(L.LightningModule):
                  min_lr_ratio: float = 0.1, grad_clip: float = 1.0, pretrained: str | None = None):
         super().__init__()
         check_optimizer(lr=lr, weight_decay=weight_decay, warmup_steps=warmup_steps,
-                        total_steps=total_steps, min_lr_ratio=min_lr_ratio, grad_clip=grad_clip)
+                        total_steps=total_steps, min_lr_ratio=min_lr_ratio, grad_clip=grad_clip,
+                        betas=betas)
         # the contract travels as its own checkpoint entry, not among the hyperparameters
         self.save_hyperparameters(ignore=["info"])
         self.info = info

@@ -31,7 +31,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from armesh.errors import InputError
+from armesh.errors import InputError, field_type_problem
 from armesh.tokens.state import N_STATE, STATE_SIZES
 
 BACKENDS = ("auto", "segments", "sdpa_mask", "flex", "varlen", "reference")
@@ -66,6 +66,9 @@ class GPTConfig:
     state_fields: int = N_STATE
 
     def __post_init__(self):
+        problem = field_type_problem(self, "model.")
+        if problem:
+            raise ModelConfigError(problem)
         for name in ("vocab_size", "n_layer", "n_head", "n_embd", "max_seq_len"):
             if getattr(self, name) < 1:
                 raise ModelConfigError(f"model.{name}={getattr(self, name)}; expected >= 1")
