@@ -228,6 +228,24 @@ def test_preprocess_reports_a_refused_data_setting_itself(tmp_path):
     assert not (tmp_path / "cache").exists()
 
 
+@pytest.mark.parametrize("override, line", [
+    # Hydra's own line said only "Could not override 'data.source.root'."
+    ("data.source.root=/meshes", "config: Could not override 'data.source.root': data.source "
+                                 "has no setting 'root' (it has: _target_, n_per_category, "
+                                 "seed)"),
+    ("vocab_size=16", "config: Could not override 'vocab_size': the config has no setting "
+                      "'vocab_size' (it has: data, model, trainer, logger, callbacks, "
+                      "task_name, seed, ckpt_path, compile, sampling, module, paths)"),
+    # a TypeError after the whole GSlim pass, before
+    ("data.vocab_size=16k", "data.vocab_size='16k'; expected an integer"),
+])
+def test_preprocess_names_an_unknown_or_mistyped_setting(tmp_path, override, line):
+    code, _, err = run_cli("preprocess", "--experiment", "demo", "--cache", tmp_path / "cache",
+                           override)
+    assert code == 2 and err.strip() == f"armesh preprocess: error: {line}", err
+    assert not (tmp_path / "cache").exists()
+
+
 @pytest.mark.parametrize("command, problem", [
     # the ratio became a vertex target first, and the message named --vertices
     (["simplify", "c.obj", "-o", "out.obj", "--ratio", "1.5"],

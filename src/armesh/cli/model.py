@@ -6,6 +6,30 @@ from armesh.cli.common import CLIError, add_sampling_options, count, existing_fi
 from armesh.cli.common import ratios as parse_ratios
 
 
+def config_error(exc, overrides) -> str:
+    """Hydra's first line, and for a key the config does not have, the keys it does
+    have there (Hydra's own text says only "Could not override 'data.source.root'")."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError
+
+    from armesh.train import compose
+
+    message = f"config: {str(exc).splitlines()[0]}"
+    missing = exc.__cause__
+    if not isinstance(missing, (ConfigAttributeError, ConfigKeyError)) or not missing.full_key:
+        return message
+    parent, _, key = str(missing.full_key).rpartition(".")
+    others = [o for o in overrides if not o.lstrip("+~").startswith(str(missing.full_key))]
+    try:
+        node = OmegaConf.select(compose(others), parent) if parent else compose(others)
+    except Exception:  # the keys are a hint only; Hydra's line stands on its own
+        return message
+    if not OmegaConf.is_dict(node):
+        return message
+    return (f"{message.rstrip('.')}: {parent or 'the config'} has no setting {key!r} "
+            f"(it has: {', '.join(map(str, node.keys()))})")
+
+
 def cmd_preprocess(args):
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
@@ -29,7 +53,7 @@ def cmd_preprocess(args):
                                                 progress=not args.quiet)
     except (HydraException, OmegaConfBaseException) as exc:
         cause = input_error_of(exc)  # a data setting, refused inside Hydra's instantiate
-        raise CLIError(str(cause) if cause else f"config: {str(exc).splitlines()[0]}") from None
+        raise CLIError(str(cause) if cause else config_error(exc, overrides)) from None
     meta = read_meta(out)
     if meta.get("status") != "complete":
         print(f"{out}: work units of shard {index}/{count} done; run the remaining shards, "
