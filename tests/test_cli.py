@@ -305,6 +305,22 @@ def test_a_missing_checkpoint_stops_before_torch_is_imported(tmp_path, command):
     assert "none.ckpt: no such checkpoint" in proc.stderr
 
 
+@pytest.mark.parametrize("command", ["generate", "refine"])
+@pytest.mark.parametrize("device, problem", [
+    ("nonsense", "--device 'nonsense': not a torch device (e.g. cpu, cuda, cuda:1, mps)"),
+    ("cuda:99", "--device cuda:99: "),  # no cuda here, or fewer than 100 devices
+])
+def test_an_unusable_device_is_one_line(tmp_path, tiny_checkpoint, command, device, problem):
+    """torch raised an AssertionError ("Torch not compiled with CUDA enabled") or a
+    RuntimeError listing its device types, with a traceback."""
+    first = [SUZANNE] if command == "refine" else []
+    code, _, err = run_cli(command, *first, tiny_checkpoint, "-n", "1", "-o", tmp_path / "out",
+                           "--device", device)
+    assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert err.strip().startswith(f"armesh {command}: error: {problem}"), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_generate_rerank_records_each_candidate_score(tmp_path, tiny_checkpoint):
     samples = tmp_path / "samples"
     code, out, err = run_cli("generate", tiny_checkpoint, "-n", "2", "--category", "table",

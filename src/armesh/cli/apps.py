@@ -5,13 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from armesh.cli.common import (CLIError, add_gslim_options, add_merge_tolerance,
-                               add_sampling_options, count, existing_file, gslim_settings)
+                               add_sampling_options, check_device, count, existing_file,
+                               gslim_settings)
 
 
 # ------------------------------------------------------------------ refine
 def cmd_refine(args):
     existing_file(args.coarse, "file")
     existing_file(args.checkpoint, "checkpoint")
+    check_device(args.device)
     from tqdm import tqdm
 
     from armesh.apps.refine import refine_file

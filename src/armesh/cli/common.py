@@ -21,6 +21,30 @@ def existing_file(path, what: str) -> None:
         raise CLIError(f"{path}: no such {what}")
 
 
+def check_device(name: str) -> None:
+    """The one-line error unless torch can place a model on `name` here (torch raises
+    an AssertionError for `cuda` on a CPU build, a RuntimeError for an unknown name)."""
+    import torch
+
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise CLIError(f"--device {name!r}: not a torch device (e.g. cpu, cuda, cuda:1, "
+                       "mps)") from None
+    if device.type == "cpu":
+        return
+    backend = getattr(torch, device.type, None)
+    if device.type == "mps":
+        backend = torch.backends.mps
+    if backend is None or not hasattr(backend, "is_available") or not backend.is_available():
+        raise CLIError(f"--device {name}: no {device.type} device here (torch "
+                       f"{torch.__version__}); use --device cpu")
+    count = backend.device_count() if hasattr(backend, "device_count") else 1
+    if device.index is not None and device.index >= count:
+        raise CLIError(f"--device {name}: there are {count} {device.type} devices "
+                       f"({device.type}:0 .. {device.type}:{count - 1})")
+
+
 def add_mesh_options(p) -> None:
     p.add_argument("--no-normalize", action="store_true",
                    help="keep the file's coordinates (default: fit into [-0.5, 0.5]^3)")

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from armesh.cli.common import CLIError, add_sampling_options, count, existing_file
+from armesh.cli.common import (CLIError, add_sampling_options, check_device, count,
+                               existing_file)
 from armesh.cli.common import ratios as parse_ratios
 
 
@@ -77,6 +78,7 @@ def sample_settings(args, info, **overrides):
 
 def cmd_generate(args):
     existing_file(args.checkpoint, "checkpoint")
+    check_device(args.device)
     from tqdm import tqdm
 
     from armesh.generate.sampler import resolve_categories, sample_categories
