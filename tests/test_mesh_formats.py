@@ -28,6 +28,15 @@ def exported(mesh, **options) -> bytes:
     return data.encode() if isinstance(data, str) else data
 
 
+def assert_each_is_an_error(path, texts, match):
+    """Each text, written to `path`, fails to load with a MeshError naming the file."""
+    for text in texts:
+        path.write_text(text)
+        with pytest.raises(MeshError, match=match) as info:
+            load(path)
+        assert str(path) in str(info.value)
+
+
 def trimesh_arrays(path):
     loaded = trimesh.load(str(path), process=False, force="mesh")
     return np.asarray(loaded.vertices, dtype=np.float64), np.asarray(loaded.faces)
@@ -80,12 +89,9 @@ def test_every_cut_of_an_ascii_ply_is_an_error_naming_the_file(tmp_path):
     body = len(PLY_HEADER)
     cuts = [i for i in range(body, len(text)) if text[i] in " \n"]
     assert len(cuts) == 20
-    for cut in cuts[:-1]:  # the last one only drops the final newline
-        path = tmp_path / "cut.ply"
-        path.write_text(text[:cut])
-        with pytest.raises(MeshError, match="truncated") as info:
-            load(path)
-        assert str(path) in str(info.value)
+    path = tmp_path / "cut.ply"
+    # the last cut only drops the final newline
+    assert_each_is_an_error(path, [text[:cut] for cut in cuts[:-1]], "truncated")
     path.write_text(text)
     assert load(path, normalize=False)[0].n_triangles == 2
 
@@ -145,12 +151,9 @@ def test_every_cut_of_an_ascii_stl_before_endsolid_is_an_error(tmp_path):
     text = exported(box, file_type="stl_ascii").decode()
     last = text.lower().rindex("endsolid")
     cuts = [i for i in range(len(text)) if text[i] in " \n" and 10 < i < last]
-    for cut in cuts[::7] + cuts[-3:]:
-        path = tmp_path / "cut.stl"
-        path.write_text(text[:cut])
-        with pytest.raises(MeshError, match="truncated|malformed") as info:
-            load(path)
-        assert str(path) in str(info.value)
+    path = tmp_path / "cut.stl"
+    assert_each_is_an_error(path, [text[:cut] for cut in cuts[::7] + cuts[-3:]],
+                            "truncated|malformed")
     path.write_text(text)
     assert load(path, normalize=False)[0].n_triangles == 12
 
@@ -214,12 +217,8 @@ def test_off_variants_read_as_the_obj_reader_reads_their_twin(tmp_path, text):
 
 def test_every_cut_of_an_off_file_at_a_line_end_is_an_error(tmp_path):
     lines = off_text("COFF", " 255 0 0 255").splitlines(keepends=True)
-    path = tmp_path / "cut.off"
-    for cut in range(1, len(lines)):
-        path.write_text("".join(lines[:cut]))
-        with pytest.raises(MeshError, match="truncated") as info:
-            load(path)
-        assert str(path) in str(info.value)
+    assert_each_is_an_error(tmp_path / "cut.off",
+                            ["".join(lines[:cut]) for cut in range(1, len(lines))], "truncated")
 
 
 @pytest.mark.parametrize("text,needle", [
