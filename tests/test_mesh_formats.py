@@ -204,10 +204,13 @@ def off_text(keyword="OFF", extra="", face_extra=("", ""), counts_line=True):
     off_text().replace("OFF\n5", "OFF5"),  # ModelNet's glued header
     off_text().replace("OFF\n", ""),  # the keyword is optional
     off_text().replace("0 0 0\n1 0 0\n0 1 0\n", "0 0 0 1 0 0\n0 1 0\n"),  # a stream
+    off_text().replace("5 2 0\n0 0 0\n", "5 2 0 0 0 0\n"),  # from the counts' line on
+    "\ufeff" + off_text(),  # a byte-order mark
     "# a comment\n" + off_text().replace("\n3 2", "\n\n# faces\n3 2").replace(
         "1 1 0\n", "1 1 0  # the fourth\n"),
 ], ids=["plain", "normals", "rgba255", "rgb01", "texture", "all", "face-rgb", "face-index",
-        "one-line-header", "modelnet", "no-keyword", "stream", "comments"])
+        "one-line-header", "modelnet", "no-keyword", "stream", "stream-from-counts", "bom",
+        "comments"])
 def test_off_variants_read_as_the_obj_reader_reads_their_twin(tmp_path, text):
     (tmp_path / "m.off").write_text(text)
     (tmp_path / "m.obj").write_text(OBJ_TWIN)

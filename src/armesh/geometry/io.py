@@ -145,7 +145,7 @@ def read_arrays(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if suffix == ".obj":
             return _read_obj(path)
         if suffix == ".off":
-            vertices, triangles = off.read(path.read_text(encoding="utf-8", errors="replace"))
+            vertices, triangles = off.read(path.read_text(encoding="utf-8-sig", errors="replace"))
             return _as_arrays(vertices, [], triangles)
         if suffix == ".stl":
             vertices, triangles = stl.read(path.read_bytes())

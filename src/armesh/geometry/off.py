@@ -35,6 +35,8 @@ def read(text: str) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"line {number}: expected the counts 'NVERTICES NFACES NEDGES', "
                          f"got {' '.join(counts)[:80]!r}")
     n_vertices, n_faces = int(counts[0]), int(counts[1])
+    if len(counts) > 3:  # a stream: the vertices start on the counts' line
+        lines = [(number, counts[3:])] + lines
     vertices, lines = _vertices(lines, n_vertices, width, colored)
     triangles, lines = _faces(lines, n_faces)
     if lines:
