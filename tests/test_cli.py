@@ -150,6 +150,10 @@ def test_tokenize_detokenize_and_bpe_train(tmp_path):
     assert code != 0 and "Traceback" not in err
     code, _, err = run_cli("detokenize", ids, "--bpe", tmp_path / "missing.json", "-o", mesh)
     assert code != 0 and "missing.json" in err and "Traceback" not in err
+    corrupt = tmp_path / "corrupt.npy"
+    np.save(corrupt, np.array([0, 9999], dtype=np.int32))
+    code, _, err = run_cli("bpe", "train", folder, corrupt, "-o", tmp_path / "b2.json", "-q")
+    assert code == 2 and err.startswith(f"armesh bpe train: error: {corrupt}: "), err
     far = tmp_path / "far.obj"  # kept in its own frame, an offset of 2e5 is beyond fp16
     far.write_text("v 0 0 0\nv 2e5 0 0\nv 0 1 0\nf 1 2 3\n")
     code, _, err = run_cli("tokenize", far, "--no-normalize", "-o", tmp_path / "far.npy", "-q")

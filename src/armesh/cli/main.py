@@ -22,7 +22,8 @@ def main(argv=None) -> int:
     try:
         args.func(args)
     except (ValueError, OSError) as exc:  # CLIError, MeshError, PSCError, TokenError, ...
-        print(f"armesh {args.command}: error: {exc}", file=sys.stderr)
+        name = " ".join(filter(None, (args.command, getattr(args, "bpe_command", None))))
+        print(f"armesh {name}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("armesh: interrupted", file=sys.stderr)

@@ -108,9 +108,13 @@ def bpe_inputs(paths, args):
     if not files:
         raise CLIError("no mesh, PSC or token files among the inputs")
     for path in files:
-        if path.suffix == ".npy":
+        if path.suffix.lower() == ".npy":
             tokens = load_npy(path)
-            yield split_segments(tokens, segments_of(tokens))
+            try:
+                segments = segments_of(tokens)
+            except ValueError as exc:  # a corrupt token stream: which file holds it
+                raise CLIError(f"{path}: {exc}") from None
+            yield split_segments(tokens, segments)
         else:
             tokens, segments = encode_psc(psc_of(path, args))
             yield split_segments(tokens, segments)
