@@ -325,6 +325,22 @@ def test_an_unusable_device_is_one_line(tmp_path, tiny_checkpoint, command, devi
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("command, flag", [("generate", "-o"), ("refine", "-o"),
+                                           ("evaluate", "-o"), ("evaluate", "--novelty-cache")])
+def test_a_file_where_an_output_folder_goes_is_one_line_before_the_work(
+        tmp_path, tiny_checkpoint, command, flag):
+    """generate found it only when writing, after all its sampling ([Errno 17])."""
+    taken = tmp_path / "taken.txt"
+    taken.write_text("keep me")
+    args = {"generate": [tiny_checkpoint, "-n", "1"],
+            "refine": [SUZANNE, tiny_checkpoint, "-n", "1"],
+            "evaluate": [tmp_path, "--reference", "procedural:0:1", "--no-fid"]}[command]
+    code, _, err = run_cli(command, *args, flag, taken)
+    assert code == 2 and err.startswith(f"armesh {command}: error: {taken}: not a folder "
+                                        f"({flag} names the folder "), err
+    assert taken.read_text() == "keep me"
+
+
 def test_generate_rerank_records_each_candidate_score(tmp_path, tiny_checkpoint):
     samples = tmp_path / "samples"
     code, out, err = run_cli("generate", tiny_checkpoint, "-n", "2", "--category", "table",

@@ -6,13 +6,14 @@ from pathlib import Path
 
 from armesh.cli.common import (CLIError, add_gslim_options, add_merge_tolerance,
                                add_sampling_options, check_device, count, existing_file,
-                               gslim_settings)
+                               folder_option, gslim_settings)
 
 
 # ------------------------------------------------------------------ refine
 def cmd_refine(args):
     existing_file(args.coarse, "file")
     existing_file(args.checkpoint, "checkpoint")
+    folder_option(args.output, "-o", "the refinements go to")
     check_device(args.device)
     from tqdm import tqdm
 

@@ -21,6 +21,13 @@ def existing_file(path, what: str) -> None:
         raise CLIError(f"{path}: no such {what}")
 
 
+def folder_option(path, flag: str, what: str) -> None:
+    """The one-line error if `path` exists but is not a folder: checked before the work
+    (a generate run found it only when writing, after all its sampling)."""
+    if path is not None and Path(path).exists() and not Path(path).is_dir():
+        raise CLIError(f"{path}: not a folder ({flag} names the folder {what})")
+
+
 def check_device(name: str) -> None:
     """The one-line error unless torch can place a model on `name` here (torch raises
     an AssertionError for `cuda` on a CPU build, a RuntimeError for an unknown name)."""

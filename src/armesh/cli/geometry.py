@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 
 from armesh.cli.common import (CLIError, add_gslim_options, add_mesh_options, add_target,
-                               check_target, encode_file, gslim_settings, load_mesh)
+                               check_target, encode_file, folder_option, gslim_settings,
+                               load_mesh)
 
 
 def cmd_encode(args):
@@ -70,8 +71,7 @@ def cmd_info(args):
 def cmd_demo(args):
     from armesh.geometry.examples import write_chair_demo
 
-    if Path(args.output).exists() and not Path(args.output).is_dir():
-        raise CLIError(f"{args.output}: not a folder (-o names the folder the demo writes)")
+    folder_option(args.output, "-o", "the demo writes")
     for line in write_chair_demo(args.output, gslim_settings(args), progress=not args.quiet):
         print(line)
     print(f"wrote {args.output}/chair.psc.jsonl and the LOD series chair_lod_*.obj")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from armesh.cli.common import (CLIError, add_sampling_options, check_device, count,
-                               existing_file)
+                               existing_file, folder_option)
 from armesh.cli.common import ratios as parse_ratios
 
 
@@ -78,6 +78,7 @@ def sample_settings(args, info, **overrides):
 
 def cmd_generate(args):
     existing_file(args.checkpoint, "checkpoint")
+    folder_option(args.output, "-o", "the samples go to")
     check_device(args.device)
     from tqdm import tqdm
 
@@ -104,6 +105,8 @@ def cmd_generate(args):
 def cmd_evaluate(args):
     from armesh.eval.report import write_report
 
+    folder_option(args.output, "-o", "evaluation.md and .json go to")
+    folder_option(args.novelty_cache, "--novelty-cache", "the held-out distances are kept in")
     lines = write_report(args.samples, args.reference, args.output,
                          ratios=parse_ratios(args.ratios), points=args.points,
                          fid=not args.no_fid, train=args.train,
