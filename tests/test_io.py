@@ -205,3 +205,20 @@ def test_atomic_write_gives_the_usual_permissions(tmp_path):
     with atomic_write(tmp_path / "out.txt") as f:
         f.write("x")
     assert (tmp_path / "out.txt").stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_atomic_write_names_an_output_it_cannot_write(tmp_path):
+    """Not "[Errno 21] Is a directory: '.out.x8k2.tmp' -> 'out'": the path the user gave."""
+    from armesh.errors import InputError
+    from armesh.geometry.io import atomic_write
+
+    with pytest.raises(InputError, match=f"^{tmp_path}: is a folder; give the name"):
+        with atomic_write(tmp_path) as f:
+            f.write("x")
+    blocker = tmp_path / "a_file"
+    blocker.write_text("keep")
+    with pytest.raises(InputError, match=r"a_file/out.obj: cannot write there \("):
+        with atomic_write(blocker / "out.obj") as f:
+            f.write("x")
+    assert blocker.read_text() == "keep" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "a_file"]

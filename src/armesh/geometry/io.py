@@ -71,8 +71,13 @@ _CREATE_MODE = 0o666 & ~_umask()
 def atomic_write(path, mode: str = "w"):
     """Write to a temporary file beside `path`, then rename: no partial output ever."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the name of the file to write")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:  # not the temporary file's name, which the user never gave
+        raise InputError(f"{path}: cannot write there ({exc.strerror})") from None
     try:
         with os.fdopen(fd, mode) as handle:
             yield handle
