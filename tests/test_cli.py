@@ -121,6 +121,12 @@ def test_missing_target_and_unknown_output(tmp_path):
     assert code != 0 and "cannot save" in stderr
     code, _, stderr = run_cli("encode", SUZANNE, "-o", tmp_path / "x.txt")
     assert code != 0 and "unknown PSC format" in stderr
+    # PSC.lod's own words named its parameter, n_vertices, not the flag
+    code, _, stderr = run_cli("lod", psc_path, "-o", tmp_path / "x.obj", "--vertices", "0")
+    assert code == 2 and stderr.strip() == ("armesh lod: error: --vertices must lie in "
+                                            "[1, 505] (the PSC's vertex counts), got 0")
+    code, out, _ = run_cli("info", psc_path)
+    assert "raw tokens per vertex  23.10\n" in out
 
 
 def test_tokenize_detokenize_and_bpe_train(tmp_path):

@@ -89,6 +89,15 @@ def check_target(args) -> None:
         raise CLIError(f"--ratio must lie in [0, 1], got {args.ratio}")
 
 
+def level_of_detail(psc, args):
+    """The complex at `--vertices N` or `--ratio R` of a PSC; N is checked against the
+    PSC's own range with the flag's name (PSC.lod says `n_vertices`)."""
+    if args.vertices is not None and not 1 <= args.vertices <= psc.n_vertices:
+        raise CLIError(f"--vertices must lie in [1, {psc.n_vertices}] (the PSC's vertex "
+                       f"counts), got {args.vertices}")
+    return psc.lod(n_vertices=args.vertices, ratio=args.ratio)
+
+
 def gslim_settings(args):
     """The GSlim settings of the `add_gslim_options` group."""
     from armesh.geometry.gslim import GSlimSettings
@@ -120,16 +129,21 @@ def psc_of(path, args):
     return PSC.load(path) if is_psc_path(path) else encode_file(path, args)[1]
 
 
-def count(text: str) -> int:
+def count(text: str, least: int = 1) -> int:
     """An argparse type for a number of things (samples, points, a batch): a whole
     number >= 1, so `-n 0` stops with a usage error instead of writing an empty folder."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be >= {least}, got {value}")
     return value
+
+
+def count_or_zero(text: str) -> int:
+    """`count`, where 0 is allowed (e.g. no category tokens)."""
+    return count(text, least=0)
 
 
 def ratios(text: str) -> list[float]:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from armesh.cli.common import (CLIError, add_gslim_options, add_mesh_options, add_target,
                                check_target, encode_file, folder_option, gslim_settings,
-                               load_mesh)
+                               level_of_detail, load_mesh)
 
 
 def cmd_encode(args):
@@ -21,8 +21,7 @@ def cmd_lod(args):
     from armesh.geometry.psc import PSC
 
     check_target(args)
-    psc = PSC.load(args.psc)
-    sc = psc.lod(n_vertices=args.vertices, ratio=args.ratio)
+    sc = level_of_detail(PSC.load(args.psc), args)
     save(args.output, sc)
     print(f"{args.psc}: LOD with {sc.n_vertices} vertices, {sc.n_edges} edges, "
           f"{sc.n_triangles} triangles -> {args.output}")
@@ -65,7 +64,8 @@ def cmd_info(args):
     else:
         width = max(map(len, info))
         for key, value in info.items():
-            print(f"{key.replace('_', ' '):<{width}}  {value}")
+            shown = f"{value:.2f}" if isinstance(value, float) else value
+            print(f"{key.replace('_', ' '):<{width}}  {shown}")
 
 
 def cmd_demo(args):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from armesh.cli.common import (CLIError, add_gslim_options, add_mesh_options, add_target,
-                               psc_of)
+                               count_or_zero, level_of_detail, psc_of)
 
 
 def save_npy(path, array) -> None:
@@ -83,7 +83,7 @@ def cmd_detokenize(args):
         return
     if args.vertices is None and args.ratio is None:
         args.ratio = 1.0
-    sc = psc.lod(n_vertices=args.vertices, ratio=args.ratio)
+    sc = level_of_detail(psc, args)
     save(args.output, sc)
     print(f"{args.tokens}: {sc.n_vertices} vertices, {sc.n_edges} edges, "
           f"{sc.n_triangles} triangles -> {args.output}")
@@ -146,7 +146,7 @@ def add_parsers(sub) -> None:
     p.add_argument("tokens", metavar="TOKENS.npy")
     p.add_argument("--bpe", metavar="TOKENIZER.json")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--categories", type=int, default=0,
+    p.add_argument("--categories", type=count_or_zero, default=0,
                    help="number of category tokens the sequence was made with")
     add_target(p)
     p.set_defaults(func=cmd_detokenize)
