@@ -11,6 +11,7 @@ This module imports nothing of armesh's: every layer may use it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import numbers
 import types
 import typing
@@ -41,13 +42,18 @@ def type_problem(name: str, value, hint) -> str | None:
 
 def field_type_problem(instance, prefix: str = "") -> str | None:
     """The first field of a dataclass instance whose value does not fit its annotation."""
-    hints = typing.get_type_hints(type(instance))
+    hints = _hints(type(instance))
     for field in dataclasses.fields(instance):
         problem = type_problem(prefix + field.name, getattr(instance, field.name),
                                hints[field.name])
         if problem:
             return problem
     return None
+
+
+@functools.lru_cache(maxsize=None)
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)  # resolving the annotations' strings is the slow part
 
 
 def _alternatives(hint) -> tuple:
