@@ -2,6 +2,7 @@
 where a file is whole, and an error naming the file wherever it is cut short (trimesh
 returns fewer elements there)."""
 
+import re
 import warnings
 
 import numpy as np
@@ -146,14 +147,15 @@ def test_a_binary_stl_whose_header_starts_with_solid_is_read_as_binary(tmp_path,
         load(path)
 
 
-def test_every_cut_of_an_ascii_stl_before_endsolid_is_an_error(tmp_path):
+def test_every_cut_of_an_ascii_stl_inside_a_facet_is_an_error(tmp_path):
     box = trimesh.creation.box()
     text = exported(box, file_type="stl_ascii").decode()
-    last = text.lower().rindex("endsolid")
-    cuts = [i for i in range(len(text)) if text[i] in " \n" and 10 < i < last]
+    facets = [(m.start(), m.end()) for m in re.finditer(r"facet normal.*?endfacet", text, re.S)]
+    cuts = [i for start, end in facets for i in range(start + 1, end) if text[i] in " \n"]
     path = tmp_path / "cut.stl"
-    assert_each_is_an_error(path, [text[:cut] for cut in cuts[::7] + cuts[-3:]],
-                            "truncated|malformed")
+    assert_each_is_an_error(path, [text[:cut] for cut in cuts[::5]], "truncated|malformed")
+    path.write_text(text[:facets[5][1]] + "\n")  # six whole facets, no endsolid: they read
+    assert load(path, normalize=False)[0].n_triangles == 6
     path.write_text(text)
     assert load(path, normalize=False)[0].n_triangles == 12
 

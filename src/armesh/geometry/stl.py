@@ -3,7 +3,9 @@
 
 trimesh's STL loader returns an empty mesh for a file cut short, so the user read
 "no vertices" for a file holding thousands of triangles. This reader says what is wrong:
-a binary file shorter than its triangle count needs, or an ASCII facet cut off.
+a binary file shorter than its triangle count needs, or an ASCII facet cut off. An ASCII
+file cut between two facets cannot be told from a whole one that omits its closing
+"endsolid", which some writers do; such a file reads, as other STL readers read it.
 """
 
 from __future__ import annotations
@@ -92,9 +94,6 @@ def _any_facets(words: list) -> np.ndarray:
     if len(ends) < len(starts) or (len(starts) and ends[-1] < starts[-1]):
         raise ValueError(f"truncated ASCII STL: facet {len(ends) + 1} of "
                          f"{len(starts)} is cut off")
-    closed = np.flatnonzero(words == b"endsolid")
-    if not len(closed) or (len(ends) and closed[-1] < ends[-1]):
-        raise ValueError("truncated ASCII STL: no 'endsolid' after its last facet")
     per_facet = np.diff(np.searchsorted(at, np.append(starts, len(words))))
     if len(starts) != len(ends) or (per_facet != 3).any():
         bad = int(np.flatnonzero(per_facet != 3)[0]) + 1 if (per_facet != 3).any() else 0
