@@ -222,3 +222,23 @@ def test_atomic_write_names_an_output_it_cannot_write(tmp_path):
             f.write("x")
     assert blocker.read_text() == "keep" and sorted(p.name for p in tmp_path.iterdir()) == [
         "a_file"]
+
+
+@pytest.mark.parametrize("vertices, edges, triangles, needle", [
+    # reshape(-1, 3) read this (3, 2) array as two vertices, and int() truncated 2.5 to 2
+    ([[0, 0], [1, 0], [0, 1]], None, [[0, 1, 2]], r"vertices must be an \(N, 3\) array"),
+    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], None, [[0, 1, 2.5]], "not whole numbers"),
+    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], None, [0, 1, 2], r"triangles must be an \(M, 3\)"),
+    ([[0, 0, 0], [1, 0, 0]], [[0, 1, 1]], None, r"edges must be an \(M, 2\)"),
+    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], None, [[0, 1, 5]], "triangle index out of range"),
+    ([[0, 0, 0], [1, 0, 0]], [[True, False]], None, "integer vertex indices, got dtype bool"),
+])
+def test_from_simplices_refuses_what_it_would_misread(vertices, edges, triangles, needle):
+    with pytest.raises(ValueError, match=needle):
+        SimplicialComplex.from_simplices(vertices, edges, triangles)
+
+
+def test_from_simplices_takes_whole_float_indices_and_empty_inputs():
+    sc = SimplicialComplex.from_simplices([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [], [[0, 1, 2.0]])
+    assert sc.triangles.tolist() == [[0, 1, 2]] and sc.n_edges == 3
+    assert SimplicialComplex.from_simplices([], None, None).n_vertices == 0

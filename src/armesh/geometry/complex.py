@@ -15,7 +15,7 @@ import numpy as np
 
 from armesh.geometry import core
 
-__all__ = ["SimplicialComplex", "canonical_rows", "triangle_edges"]
+__all__ = ["SimplicialComplex", "canonical_rows", "index_rows", "triangle_edges"]
 
 
 def _sort_within(rows: np.ndarray) -> np.ndarray:
@@ -59,6 +59,24 @@ def canonical_rows(rows: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
+def index_rows(rows, width: int, name: str) -> np.ndarray:
+    """`rows` as an (M, width) int64 array of vertex indices (None: no rows); ValueError
+    naming `name` for another shape, or for indices that are not whole numbers."""
+    if rows is None:
+        return np.zeros((0, width), dtype=np.int64)
+    rows = np.asarray(rows)
+    if rows.size == 0:
+        return np.zeros((0, width), dtype=np.int64)
+    if rows.ndim != 2 or rows.shape[1] != width:
+        raise ValueError(f"{name} must be an (M, {width}) array of vertex indices, got "
+                         f"shape {rows.shape}")
+    if rows.dtype.kind == "f" and not (np.isfinite(rows).all() and (rows == np.round(rows)).all()):
+        raise ValueError(f"{name} hold vertex indices that are not whole numbers")
+    if rows.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold integer vertex indices, got dtype {rows.dtype}")
+    return rows.astype(np.int64)
+
+
 def triangle_edges(triangles: np.ndarray) -> np.ndarray:
     """The (3T, 2) edges of sorted triangles, in triangle order: (a,b), (a,c), (b,c)."""
     t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
@@ -73,12 +91,20 @@ class SimplicialComplex:
 
     @classmethod
     def from_simplices(cls, vertices, edges=None, triangles=None) -> "SimplicialComplex":
-        """Build the canonical complex; triangle edges are added, degenerate simplices dropped."""
-        vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
-        tris = canonical_rows(np.zeros((0, 3)) if triangles is None else triangles, 3)
-        given = np.zeros((0, 2)) if edges is None else np.asarray(edges).reshape(-1, 2)
+        """Build the canonical complex; triangle edges are added, degenerate simplices dropped.
+
+        `vertices` (N, 3); `edges` (E, 2) and `triangles` (T, 3) vertex indices, or None.
+        Raises ValueError for another shape or a fractional index (a (3, 2) array is not
+        read as two vertices, nor index 2.5 as 2) and for an index out of range."""
+        vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        if vertices.size == 0:
+            vertices = np.zeros((0, 3))
+        if vertices.ndim != 2 or vertices.shape[1] != 3:
+            raise ValueError(f"vertices must be an (N, 3) array, got shape {vertices.shape}")
+        tris = canonical_rows(index_rows(triangles, 3, "triangles"), 3)
+        given = index_rows(edges, 2, "edges")
         all_edges = canonical_rows(np.concatenate([given, triangle_edges(tris)]), 2)
-        for name, rows in (("edge", all_edges), ("triangle", tris)):
+        for name, rows in (("triangle", tris), ("edge", all_edges)):
             if len(rows) and (rows.min() < 0 or rows.max() >= len(vertices)):
                 raise ValueError(
                     f"{name} index out of range: complex has {len(vertices)} vertices, "
