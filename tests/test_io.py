@@ -242,3 +242,14 @@ def test_from_simplices_takes_whole_float_indices_and_empty_inputs():
     sc = SimplicialComplex.from_simplices([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [], [[0, 1, 2.0]])
     assert sc.triangles.tolist() == [[0, 1, 2]] and sc.n_edges == 3
     assert SimplicialComplex.from_simplices([], None, None).n_vertices == 0
+
+
+@pytest.mark.parametrize("vertices, triangles, needle", [
+    ([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], r"vertices must be an \(N, 3\) array"),
+    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2.5]], "not whole numbers"),
+    ([[0, 0, 0, 1], [1, 0, 0, 1], [0, 1, 0, 1]], [[0, 1, 2]], r"got shape \(3, 4\)"),
+])
+def test_check_arrays_names_arrays_it_would_misread(vertices, triangles, needle):
+    """A pickle's (N, 4) vertices were reshaped into other vertices, 2.5 truncated to 2."""
+    with pytest.raises(MeshError, match=f"^<pickle>: .*{needle}"):
+        check_arrays(vertices, None, triangles, "<pickle>")
