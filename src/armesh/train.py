@@ -119,12 +119,11 @@ def check_settings(cfg) -> None:
     the sampling defaults are first used at the very end, when SampleAtEnd draws."""
     from omegaconf import OmegaConf
 
+    from armesh.errors import InputError, type_problem
     from armesh.generate.sampler import SAMPLING_DEFAULTS
     from armesh.generate.samples import SampleSettings, SamplingError
     from armesh.model.module import OPTIMIZER_RULES, check_optimizer
     from armesh.model.network import GPTConfig
-
-    from armesh.errors import InputError, type_problem
 
     problem = type_problem("seed", cfg.get("seed", 0), int)
     if problem:

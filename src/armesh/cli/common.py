@@ -131,7 +131,8 @@ def psc_of(path, args):
 
 def count(text: str, least: int = 1) -> int:
     """An argparse type for a number of things (samples, points, a batch): a whole
-    number >= 1, so `-n 0` stops with a usage error instead of writing an empty folder."""
+    number >= `least` (1), so `-n 0` stops with a usage error instead of writing an empty
+    folder."""
     try:
         value = int(text)
     except ValueError:
