@@ -19,7 +19,7 @@ from pathlib import Path
 
 import lightning as L
 
-from armesh.errors import InputError, type_problem
+from armesh.errors import InputError, is_number, setting_problem
 
 __all__ = ["SampleMetrics", "SampleAtEnd", "TimeBudget", "CallbackConfigError",
            "sample_module", "validation_references"]
@@ -33,12 +33,10 @@ def check_arguments(*checks) -> None:
     """Each check is (name, value, type, rule or None, the rule in words): the type
     first, then the rule, so that a mistyped value is refused in the constructor, before
     the preprocessing and training that come before the callback's first use."""
-    for name, value, hint, rule, words in checks:
-        problem = type_problem(name, value, hint)
+    for check in checks:
+        problem = setting_problem(*check)
         if problem:
             raise CallbackConfigError(problem)
-        if rule is not None and value is not None and not rule(value):
-            raise CallbackConfigError(f"{name}={value!r}; expected {words}")
 
 
 def at_least(least):
@@ -47,8 +45,7 @@ def at_least(least):
 
 def ratio_check(ratios):
     return ("ratios", ratios, list, lambda r: len(r) > 0 and all(
-        type_problem("", x, float) is None and 0 < x <= 1 for x in r),
-        "a list of fractions in (0, 1]")
+        is_number(x) and 0 < x <= 1 for x in r), "a list of fractions in (0, 1]")
 
 
 def sample_module(pl_module, n: int, seed: int = 0, **settings):

@@ -40,6 +40,20 @@ def type_problem(name: str, value, hint) -> str | None:
     return f"{name}={value!r}; expected {_describe(hint)}"
 
 
+def setting_problem(name: str, value, hint, rule=None, words: str = "") -> str | None:
+    """`type_problem`, then, for a value of the right type (and not None), `rule`: None
+    where both hold, else "name=value; expected `words`"."""
+    problem = type_problem(name, value, hint)
+    if problem is None and rule is not None and value is not None and not rule(value):
+        problem = f"{name}={value!r}; expected {words}"
+    return problem
+
+
+def is_number(value) -> bool:
+    """A real number, and not a bool (as `type_problem` reads `float`)."""
+    return _fits(value, float)
+
+
 def field_type_problem(instance, prefix: str = "") -> str | None:
     """The first field of a dataclass instance whose value does not fit its annotation."""
     hints = _hints(type(instance))

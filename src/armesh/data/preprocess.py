@@ -31,7 +31,7 @@ import numpy as np
 from armesh import __version__
 from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
-from armesh.errors import field_type_problem, type_problem
+from armesh.errors import field_type_problem, is_number
 
 __all__ = ["PreprocessSettings", "preprocess", "cache_dir", "read_meta", "augment",
            "check_augment_scale", "shape_encoder", "verify_shards", "ShardError",
@@ -124,8 +124,7 @@ def coordinate_bound(n_augment: int) -> float:
 def check_augment_scale(scale, name: str = "data.augment_scale") -> None:
     """A DataError naming `name` unless `scale` is a range [low, high], 0 < low <= high."""
     scale = list(scale)
-    numbers = all(type_problem(name, x, float) is None for x in scale)
-    if len(scale) != 2 or not numbers or not 0 < scale[0] <= scale[1]:
+    if len(scale) != 2 or not all(map(is_number, scale)) or not 0 < scale[0] <= scale[1]:
         raise DataError(f"{name}: {scale} is not a range [low, high] with 0 < low <= high")
 
 

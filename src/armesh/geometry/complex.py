@@ -15,7 +15,8 @@ import numpy as np
 
 from armesh.geometry import core
 
-__all__ = ["SimplicialComplex", "canonical_rows", "index_rows", "triangle_edges"]
+__all__ = ["SimplicialComplex", "canonical_rows", "fan_triangles", "index_rows", "triangle_edges",
+           "vertex_rows"]
 
 
 def _sort_within(rows: np.ndarray) -> np.ndarray:
@@ -59,6 +60,25 @@ def canonical_rows(rows: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
+def vertex_rows(vertices) -> np.ndarray:
+    """`vertices` as an (N, 3) float64 array (anything empty: no rows); ValueError for
+    another shape, which a reshape would have read as other vertices."""
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    if vertices.size == 0:
+        return np.zeros((0, 3))
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must be an (N, 3) array, got shape {vertices.shape}")
+    return vertices
+
+
+def fan_triangles(corners: np.ndarray) -> np.ndarray:
+    """The triangles of (F, k) polygons, k >= 3, fanned from each one's first corner, in
+    polygon order (as the OBJ, OFF and PLY readers triangulate)."""
+    k = corners.shape[1]
+    fans = [corners[:, [0, j + 1, j + 2]] for j in range(k - 2)]
+    return np.stack(fans, axis=1).reshape(-1, 3)
+
+
 def index_rows(rows, width: int, name: str) -> np.ndarray:
     """`rows` as an (M, width) int64 array of vertex indices (None: no rows); ValueError
     naming `name` for another shape, or for indices that are not whole numbers."""
@@ -96,11 +116,7 @@ class SimplicialComplex:
         `vertices` (N, 3); `edges` (E, 2) and `triangles` (T, 3) vertex indices, or None.
         Raises ValueError for another shape or a fractional index (a (3, 2) array is not
         read as two vertices, nor index 2.5 as 2) and for an index out of range."""
-        vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-        if vertices.size == 0:
-            vertices = np.zeros((0, 3))
-        if vertices.ndim != 2 or vertices.shape[1] != 3:
-            raise ValueError(f"vertices must be an (N, 3) array, got shape {vertices.shape}")
+        vertices = vertex_rows(vertices)
         tris = canonical_rows(index_rows(triangles, 3, "triangles"), 3)
         given = index_rows(edges, 2, "edges")
         all_edges = canonical_rows(np.concatenate([given, triangle_edges(tris)]), 2)

@@ -29,7 +29,7 @@ import numpy as np
 
 from armesh.errors import InputError
 from armesh.geometry import core, off, ply, stl
-from armesh.geometry.complex import SimplicialComplex, canonical_rows, index_rows
+from armesh.geometry.complex import SimplicialComplex, canonical_rows, index_rows, vertex_rows
 
 __all__ = ["MeshError", "LoadReport", "load", "read_arrays", "check_arrays", "clean",
            "clean_with_map", "unit_cube_frame", "normalize_unit_cube", "save", "atomic_write",
@@ -256,13 +256,10 @@ def check_arrays(vertices, edges, triangles, where):
     Raises MeshError naming `where` (a path, or e.g. "<arrays>"), also for arrays of
     another shape or fractional indices (not reshaped or truncated into a different mesh)."""
     try:
-        v = np.asarray(vertices, dtype=np.float64)
+        v = vertex_rows(vertices)
         e, t = index_rows(edges, 2, "edges"), index_rows(triangles, 3, "triangles")
     except (TypeError, ValueError) as exc:
         raise MeshError(f"{where}: {exc}") from None
-    if v.size and (v.ndim != 2 or v.shape[1] != 3):
-        raise MeshError(f"{where}: vertices must be an (N, 3) array, got shape {v.shape}")
-    v = v.reshape(-1, 3)
     if len(v) == 0:
         raise MeshError(f"{where}: no vertices")
     bad = ~np.isfinite(v).all(axis=1)

@@ -15,6 +15,8 @@ import re
 
 import numpy as np
 
+from armesh.geometry.complex import fan_triangles
+
 __all__ = ["read"]
 
 KEYWORD = re.compile(r"^(ST)?(C)?(N)?(4)?(n)?OFF(.*)$")
@@ -118,8 +120,7 @@ def _uniform_faces(faces: list) -> np.ndarray | None:
         return None
     if not (table[:, 0] == k).all():
         return None
-    fans = [table[:, [1, j + 2, j + 3]] for j in range(k - 2)]
-    return np.stack(fans, axis=1).reshape(-1, 3)
+    return fan_triangles(table[:, 1:])
 
 
 def _corners(number: int, words: list) -> list[int]:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armesh.geometry.complex import fan_triangles
+
 __all__ = ["PlyElement", "read_header", "read_ascii"]
 
 SCALAR_TYPES = {"char", "uchar", "short", "ushort", "int", "uint", "float", "double",
@@ -127,8 +129,7 @@ def _uniform_faces(tokens, pos: int, count: int):
     table = table.reshape(count, k + 1)
     if not (table[:, 0] == k).all():
         return None
-    fans = [table[:, [1, j + 2, j + 3]] for j in range(k - 2)]
-    return np.stack(fans, axis=1).reshape(-1, 3), pos + count * (k + 1)
+    return fan_triangles(table[:, 1:]), pos + count * (k + 1)
 
 
 def _skip(tokens, pos: int, element: PlyElement) -> int:

@@ -11,7 +11,7 @@ import torch
 import torch.distributed as dist
 import torch.nn.functional as F
 
-from armesh.errors import type_problem
+from armesh.errors import is_number, setting_problem
 from armesh.model.checkpoint import CheckpointInfo, load_weights, save_info
 from armesh.model.network import GPT, GPTConfig, ModelConfigError, maybe_compile
 
@@ -29,19 +29,17 @@ def warmup_cosine(step: int, warmup: int, total: int, min_ratio: float) -> float
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
-OPTIMIZER_TYPES = {"lr": float, "weight_decay": float, "warmup_steps": int, "total_steps": int,
-                   "min_lr_ratio": float, "grad_clip": float | None, "betas": list}
-# each optimizer setting's rule, as a test and the words for its message
+# each optimizer setting's type, its rule as a test, and the rule's words for the message
 OPTIMIZER_RULES = {
-    "lr": (lambda v: v > 0, "> 0"),
-    "weight_decay": (lambda v: v >= 0, ">= 0"),
-    "warmup_steps": (lambda v: v >= 0, ">= 0"),
-    "total_steps": (lambda v: v >= 1 or v == -1,
+    "lr": (float, lambda v: v > 0, "> 0"),
+    "weight_decay": (float, lambda v: v >= 0, ">= 0"),
+    "warmup_steps": (int, lambda v: v >= 0, ">= 0"),
+    "total_steps": (int, lambda v: v >= 1 or v == -1,
                     ">= 1, or -1 for no decay (it follows trainer.max_steps)"),
-    "min_lr_ratio": (lambda v: 0 <= v <= 1, "in [0, 1]"),
-    "grad_clip": (lambda v: v is None or v >= 0, ">= 0, or null for none"),
-    "betas": (lambda v: len(v) == 2 and all(type_problem("", b, float) is None and 0 <= b < 1
-                                            for b in v), "two numbers in [0, 1)"),
+    "min_lr_ratio": (float, lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "grad_clip": (float | None, lambda v: v >= 0, ">= 0, or null for none"),
+    "betas": (list, lambda v: len(v) == 2 and all(is_number(b) and 0 <= b < 1 for b in v),
+              "two numbers in [0, 1)"),
 }
 
 
@@ -49,12 +47,9 @@ def check_optimizer(**settings) -> None:
     """A ModelConfigError naming the `module.` key of the first unusable setting (torch
     would say "Invalid learning rate" from inside the optimizer, without the key)."""
     for name, value in settings.items():
-        ok, expected = OPTIMIZER_RULES[name]
-        problem = type_problem(f"module.{name}", value, OPTIMIZER_TYPES[name])
+        problem = setting_problem(f"module.{name}", value, *OPTIMIZER_RULES[name])
         if problem:
             raise ModelConfigError(problem)
-        if not ok(value):
-            raise ModelConfigError(f"module.{name}={value}; expected {expected}")
 
 
 def release_spawned_gloo_group() -> None:
