@@ -243,3 +243,28 @@ def test_augment_scale_sets_how_far_a_copy_is_stretched():
     for bad in [(1.1, 0.9), (0.0, 1.0), (0.9,)]:
         with pytest.raises(DataError, match="data.augment_scale"):
             settings(augment_scale=bad)
+
+
+def test_quantize_snaps_every_copy_to_the_grid_before_gslim(tmp_path):
+    """`data.quantize=L`: every copy (augmented ones too) is snapped to L cells per axis,
+    so a cache's sequences decode to cell centres, up to fp16 rounding (2.4e-4 at most,
+    well under half a cell); the same shapes without it are off the grid. The setting is
+    part of the cache key and is refused unless a whole number of cells >= 2."""
+    from armesh.data.datamodule import decoded_records
+    from armesh.geometry.grid import cell_centres, grid_cells
+
+    def off_grid(directory):
+        worst = 0.0
+        for shape in decoded_records(directory, split="train"):
+            v = shape.complex.vertices
+            worst = max(worst, float(np.abs(v - cell_centres(grid_cells(v, 64), 64)).max()))
+        return worst
+
+    snapped = preprocess(shapes(1), tmp_path, settings(quantize=64), progress=False)
+    plain = preprocess(shapes(1), tmp_path, settings(), progress=False)
+    assert snapped != plain
+    assert read_meta(snapped)["counts"]["train"] >= 4  # augmented copies among them
+    assert off_grid(snapped) < 3e-4 < 1 / 128 / 4 < off_grid(plain)
+    for bad in [1, 2.5, "64", True]:
+        with pytest.raises(DataError, match="data.quantize"):
+            settings(quantize=bad)

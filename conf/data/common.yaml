@@ -7,6 +7,7 @@ filter_categories: null      # train on these categories only (fine-tuning)
 penalties: [0.0, 1.0, 1.0]   # GSlim VEF penalties
 n_augment: 4
 augment_scale: [0.75, 1.25]  # per-axis scale range of an augmented copy (MeshGPT's)
+quantize: null               # snap every copy to a grid of this many cells per axis before GSlim
 val_fraction: 0.05
 vocab_size: 16384
 max_tokens: 8192             # longer sequences are dropped and counted

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from armesh import __version__
+from armesh.geometry.grid import check_levels
 from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
 from armesh.errors import field_type_problem, is_number
@@ -52,6 +53,7 @@ class PreprocessSettings:
     penalties: tuple = (0.0, 1.0, 1.0)
     n_augment: int = 4  # augmented copies per training shape, besides the original
     augment_scale: tuple = AUGMENT_SCALE  # per-axis scale range of an augmented copy
+    quantize: int | None = None  # grid cells per axis every copy is snapped to; None: as given
     val_fraction: float = 0.05
     vocab_size: int = 16384
     max_tokens: int = 8192  # longer BPE sequences are dropped (and counted)
@@ -73,6 +75,11 @@ class PreprocessSettings:
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
         check_augment_scale(self.augment_scale)
+        if self.quantize is not None:
+            try:
+                check_levels(self.quantize, "data.quantize")
+            except ValueError as exc:
+                raise DataError(str(exc)) from None
         if self.n_augment < 0:
             raise DataError(f"data.n_augment={self.n_augment}; expected >= 0 copies")
         if not 0 <= self.val_fraction < 1:
@@ -149,9 +156,19 @@ def _is_val(name: str, fraction: float) -> bool:
 # ----------------------------------------------------------------- stage 1
 def shape_encoder(settings: PreprocessSettings):
     """`encode(complex, category_index or None) -> (base tokens, BPE segments)`: one shape
-    as the cache's stage 1 encodes it (GSlim with the cache's penalties, then the PSC
-    layout; or the face tokenizer, whose one segment no BPE merges). Reused by whatever
-    must put new shapes in a cache's own format."""
+    as the cache's stage 1 encodes it (snapped to the grid when `settings.quantize` is
+    set; then GSlim with the cache's penalties and the PSC layout, or the face tokenizer,
+    whose one segment no BPE merges). Reused by whatever must put new shapes in a cache's
+    own format."""
+    encode = _unsnapped_encoder(settings)
+    if settings.quantize is None:
+        return encode
+    from armesh.geometry.grid import snap_to_grid
+
+    return lambda sc, category: encode(snap_to_grid(sc, settings.quantize), category)
+
+
+def _unsnapped_encoder(settings: PreprocessSettings):
     if settings.tokenizer == "psc":
         from armesh.geometry.gslim import GSlimSettings, encode
         from armesh.tokens.layout import encode_psc

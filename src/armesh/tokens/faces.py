@@ -3,9 +3,9 @@
 (with its dropped degenerate faces counted), and a base class with the header (BOS,
 optional category), EOS, the JSON form and prefix cutting.
 
-Quantization follows BPT and meshgpt-pytorch: the unit cube [-0.5, 0.5] is cut into
-`levels` cells per axis, a coordinate maps to floor((v + 0.5) * levels) clipped to the
-grid, and decodes to its cell centre. Vertices that land in one cell merge (so faces may
+Quantization follows BPT and meshgpt-pytorch (`armesh.geometry.grid`): the unit cube
+[-0.5, 0.5] is cut into `levels` cells per axis, a coordinate maps to
+floor((v + 0.5) * levels) clipped to the grid, and decodes to its cell centre. Vertices that land in one cell merge (so faces may
 become degenerate or duplicate: both are dropped, and counted). These tokenizations hold
 triangles only: isolated edges and points of a complex are not represented.
 
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.grid import cell_centres, grid_cells
 from armesh.tokens.layout import TokenError
 
 __all__ = ["prefix_count", "LEVELS", "quantize", "dequantize", "QuantizedMesh", "quantized_mesh",
@@ -44,13 +45,12 @@ def prefix_count(n_ids: int, fraction: float) -> int:
 
 def quantize(vertices, levels: int = LEVELS) -> np.ndarray:
     """(N, 3) coordinates in the unit cube -> (N, 3) int64 cells in [0, levels)."""
-    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
-    return np.clip(np.floor((v + 0.5) * levels), 0, levels - 1).astype(np.int64)
+    return grid_cells(vertices, levels)
 
 
 def dequantize(cells, levels: int = LEVELS) -> np.ndarray:
     """Cells -> their centres in the unit cube (float64)."""
-    return (np.asarray(cells, dtype=np.float64) + 0.5) / levels - 0.5
+    return cell_centres(cells, levels)
 
 
 @dataclass
