@@ -14,7 +14,8 @@ def test_a_snapped_complex_has_its_vertices_on_cell_centres():
     cells = grid_cells(snapped.vertices, 256)
     assert np.array_equal(snapped.vertices, cell_centres(cells, 256))
     assert len(np.unique(cells, axis=0)) == snapped.n_vertices  # one vertex per cell
-    assert 0 < np.abs(sc.vertices - cell_centres(grid_cells(sc.vertices, 256), 256)).max() <= 1 / 512
+    moved = np.abs(sc.vertices - cell_centres(grid_cells(sc.vertices, 256), 256))
+    assert 0 < moved.max() <= 1 / 512
 
 
 def test_snapping_merges_a_cell_and_drops_what_degenerates():
@@ -25,7 +26,8 @@ def test_snapping_merges_a_cell_and_drops_what_degenerates():
         v, edges=[[5, 1], [6, 7]], triangles=[[0, 1, 2], [3, 1, 2], [0, 3, 4]])
     snapped = snap_to_grid(sc, 16)
     assert snapped.n_triangles == 1
-    assert snapped.n_vertices == 5  # 0 and 3 merged; 4 only the dropped triangle used; 6-7 one point
+    # 0 and 3 merged; 4 only the dropped triangle used; 6 and 7 one point
+    assert snapped.n_vertices == 5
     assert len(snapped.isolated_edges()) == 1  # edge (5, 1) kept as it was
     assert len(snapped.isolated_points()) == 1  # edge (6, 7) within one cell: a point
 

@@ -5,8 +5,9 @@ optional category), EOS, the JSON form and prefix cutting.
 
 Quantization follows BPT and meshgpt-pytorch (`armesh.geometry.grid`): the unit cube
 [-0.5, 0.5] is cut into `levels` cells per axis, a coordinate maps to
-floor((v + 0.5) * levels) clipped to the grid, and decodes to its cell centre. Vertices that land in one cell merge (so faces may
-become degenerate or duplicate: both are dropped, and counted). These tokenizations hold
+floor((v + 0.5) * levels) clipped to the grid, and decodes to its cell centre. Vertices
+that land in one cell merge (so faces may become degenerate or duplicate: both are
+dropped, and counted). These tokenizations hold
 triangles only: isolated edges and points of a complex are not represented.
 
 Every tokenizer here numbers its own symbols 0..n_symbols-1 and puts BOS, EOS, PAD and
