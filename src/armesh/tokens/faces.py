@@ -7,8 +7,8 @@ Quantization follows BPT and meshgpt-pytorch (`armesh.geometry.grid`): the unit 
 [-0.5, 0.5] is cut into `levels` cells per axis, a coordinate maps to
 floor((v + 0.5) * levels) clipped to the grid, and decodes to its cell centre. Vertices
 that land in one cell merge (so faces may become degenerate or duplicate: both are
-dropped, and counted). These tokenizations hold
-triangles only: isolated edges and points of a complex are not represented.
+dropped, and counted). These tokenizations hold triangles only: isolated edges and points
+of a complex are not represented.
 
 Every tokenizer here numbers its own symbols 0..n_symbols-1 and puts BOS, EOS, PAD and
 the category tokens after them, so a model's vocabulary is n_symbols + 3 + categories.
