@@ -130,3 +130,29 @@ def test_skeleton_and_edit_commands(tmp_path):
     assert not (tmp_path / "bad.obj").exists()
     code, _, err = run_cli("skeleton", fine, "--vertices", "0", "-o", skeleton)
     assert code == 2 and "Traceback" not in err
+
+
+def test_refine_snaps_the_input_to_the_models_training_grid(tmp_path, tiny_checkpoint):
+    """A model trained on snapped shapes (`data.quantize`) gets its prompt on the same grid:
+    the refinements start from the snapped input, and refine.json says how far snapping
+    moved the input (at most half a cell per axis, in the user's frame)."""
+    from armesh.apps.refine import refine_file
+    from armesh.generate.sampler import SampleSettings
+    from armesh.geometry.grid import cell_centres, grid_cells
+    from armesh.model.checkpoint import load_checkpoint
+
+    coarse = tmp_path / "coarse.obj"
+    coarse_chair(coarse)
+    extent = np.ptp(read_arrays(coarse)[0], axis=0).max()
+    model, tokenizer, _ = load_checkpoint(tiny_checkpoint)
+    out = tmp_path / "refined"
+    report = refine_file(coarse, model, tokenizer, out, 2, SampleSettings(),
+                         penalties=(0.0, 1.0, 1.0), ratio=2, pictures=False, quantize=16)
+    assert report["snapped_to"] == 16
+    assert 0 < report["input_snap_max_shift"] <= extent / 32 + 1e-9
+    frame = load(coarse)[1]  # the unit cube the input was loaded into
+    user = load(out / "coarse.obj", normalize=False)[0].vertices
+    start = (user - np.asarray(frame.center)) * frame.scale
+    # the prompt level, back in the unit cube, lies on the 16-cell grid (fp16 rounding aside)
+    assert np.abs(start - cell_centres(grid_cells(start, 16), 16)).max() < 1e-3
+    assert json.loads((out / "refine.json").read_text())["snapped_to"] == 16

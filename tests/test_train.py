@@ -108,7 +108,7 @@ def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, da
     from armesh.model.checkpoint import load_checkpoint, read_checkpoint
     from armesh.model.module import ARMeshLM
 
-    train(real_steps(compose_tiny("demo", tmp_path, data_paths), 2))
+    train(real_steps(compose_tiny("demo", tmp_path, data_paths, ["data.quantize=64"]), 2))
     last = tmp_path / "out" / "checkpoints" / "last.ckpt"
     state, info = read_checkpoint(last)
     assert '"armesh-bpe"' in info.tokenizer_json
@@ -118,6 +118,7 @@ def test_checkpoint_holds_what_sampling_needs_and_starts_finetuning(tmp_path, da
     assert info.model["vocab_size"] == info.tokenizer().vocab_size
     assert Path(info.cache_dir).name == info.cache_key
     assert info.bound == 0.501  # no augmentation: the unit cube and the fp16 margin
+    assert info.quantize == 64  # refinement snaps its input to the training grid
     assert info.sampling == {"temperature": 1.0, "geometry_temperature": None,
                              "label_temperature": None, "coarse_temperature": None,
                              "coarse_vertices": 0, "top_k": None, "top_p": 0.9,

@@ -186,7 +186,7 @@ def checkpoint_info(cfg, datamodule):
         n_categories=meta["n_categories"], cache_key=meta["key"],
         cache_dir=str(datamodule.directory), bound=meta.get("bound"),
         sampling=OmegaConf.to_container(cfg.sampling, resolve=True) if "sampling" in cfg else {},
-        tokenizer_kind=meta.get("tokenizer", "psc"))
+        tokenizer_kind=meta.get("tokenizer", "psc"), quantize=settings.get("quantize"))
 
 
 def sweep_subdir() -> str | None:

@@ -17,6 +17,7 @@ import numpy as np
 
 from armesh.errors import InputError
 from armesh.geometry.complex import SimplicialComplex
+from armesh.geometry.grid import cell_centres, grid_cells, snap_to_grid
 from armesh.geometry.gslim import GSlimSettings, encode_with_ids
 from armesh.geometry.psc import PSC, Split
 from armesh.generate.sampler import Sample, SampleSettings, sample
@@ -72,13 +73,16 @@ class RefineError(InputError):
 def refine_file(coarse_path, model, tokenizer, out, n: int, settings: SampleSettings, *,
                 penalties, category: int | None = None, n_categories: int = 0,
                 ratio: float | None = None, pin: bool = True, pictures: bool = True,
-                meta: dict | None = None, device="cpu", progress=None) -> dict:
+                meta: dict | None = None, device="cpu", progress=None,
+                quantize: int | None = None) -> dict:
     """Refine the mesh file `coarse_path` `n` times and write the results into `out`:
     `coarse.obj`, per refinement an OBJ, a PSC and a viewer page (opening at the input's
     level), `before_after.png` and `refine.json`, whose content is returned.
 
     `ratio` (> 1) stops at that multiple of the input's vertex count, otherwise
-    `settings.max_vertices` or the model's EOS does."""
+    `settings.max_vertices` or the model's EOS does. `quantize`: the model's training grid
+    (`CheckpointInfo.quantize`); the input is snapped to it first, as the training shapes
+    were, and `refine.json` says how far that moved it ("input_snap_max_shift")."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -87,6 +91,11 @@ def refine_file(coarse_path, model, tokenizer, out, n: int, settings: SampleSett
     from armesh.geometry.io import atomic_write, load, normalize_unit_cube, save
 
     coarse, report = load(coarse_path)
+    snap_shift = 0.0
+    if quantize is not None:
+        snap_shift = float(np.abs(coarse.vertices - cell_centres(
+            grid_cells(coarse.vertices, quantize), quantize)).max(initial=0.0) / report.scale)
+        coarse = snap_to_grid(coarse, quantize)
     prompt = make_prompt(coarse, tokenizer, penalties, category)
     m = prompt.n_vertices
     if ratio is not None and ratio <= 1:
@@ -112,7 +121,7 @@ def refine_file(coarse_path, model, tokenizer, out, n: int, settings: SampleSett
     user_coarse = to_frame(prompt.psc, center, scale).lod()
     save(out / "coarse.obj", user_coarse)
     frame = normalize_unit_cube(user_coarse.vertices)[1:]
-    placed = coarse.vertices / scale + center  # where the user put the input's vertices
+    placed = coarse.vertices / scale + center  # the input's vertices (snapped, if it was)
     summary, images = [], [_render(user_coarse, frame)] if pictures else []
     for i, s in enumerate(samples):
         stem = out / f"refined_{i:03d}"
@@ -139,7 +148,8 @@ def refine_file(coarse_path, model, tokenizer, out, n: int, settings: SampleSett
             images, columns=min(5, len(images)),
             labels=[f"input: {m} v"] + [f"{d['sample']}: {d['vertices']} v" for d in summary]))
     result = {"coarse": str(coarse_path), "prompt_vertices": m,
-              "prompt_tokens": len(prompt.ids), "samples": summary}
+              "prompt_tokens": len(prompt.ids), "snapped_to": quantize,
+              "input_snap_max_shift": snap_shift, "samples": summary}
     with atomic_write(out / "refine.json", "w") as f:
         json.dump(result, f, indent=1)
     return result

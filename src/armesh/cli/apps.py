@@ -33,12 +33,14 @@ def cmd_refine(args):
                              n_categories=n_categories, ratio=args.ratio,
                              pin=not args.move_input, pictures=not args.no_render,
                              meta={"checkpoint": str(args.checkpoint)}, device=args.device,
-                             progress=bar)
+                             progress=bar, quantize=info.quantize)
     summary, m = result["samples"], result["prompt_vertices"]
     shift = max(d["input_vertex_max_shift"] for d in summary)
     print(f"{args.coarse}: {m} vertices -> {len(summary)} refinements "
           f"({min(d['vertices'] for d in summary)}-{max(d['vertices'] for d in summary)} "
-          f"vertices) -> {args.output}; input vertices moved by at most {shift:.2e}")
+          f"vertices) -> {args.output}; input vertices moved by at most {shift:.2e}"
+          + (f" after snapping to the model's {info.quantize}-cell grid (which moved them by "
+             f"at most {result['input_snap_max_shift']:.2e})" if info.quantize else ""))
 
 
 # ------------------------------------------------------------ skeleton, edit

@@ -50,6 +50,9 @@ class CheckpointInfo:
     # the tokenization (armesh.tokens.tokenizers): "psc" (BPE over PSC tokens), or a
     # face-order baseline ("face_order", "bpt") on its own ids
     tokenizer_kind: str = "psc"
+    # the grid (cells per axis) the training shapes were snapped to before GSlim
+    # (data.quantize); refinement snaps its input to it. None: coordinates as given
+    quantize: int | None = None
 
     def __post_init__(self):
         self.penalties = tuple(self.penalties)
