@@ -356,6 +356,7 @@ MISTYPED = {
     "data.penalties=abc": "data.penalties='abc'; expected a list",
     "data.augment_scale=[a,b]": "data.augment_scale: ['a', 'b'] is not a range",
     "data.rows_per_batch=abc": "data.rows_per_batch='abc'; expected an integer",
+    "data.context=abc": "data.context='abc'; expected an integer",
     "data.filter_categories=chair": "data.filter_categories='chair'; expected a list or null",
     "data.source.n_per_category=1.5": "data.source.n_per_category=1.5; expected an integer",
     "model.n_layer=abc": "model.n_layer='abc'; expected an integer",

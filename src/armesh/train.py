@@ -125,9 +125,12 @@ def check_settings(cfg) -> None:
     from armesh.model.module import OPTIMIZER_RULES, check_optimizer
     from armesh.model.network import GPTConfig
 
-    problem = type_problem("seed", cfg.get("seed", 0), int)
-    if problem:
-        raise InputError(problem)
+    # model.max_seq_len interpolates data.context: name the key the user set
+    for key, value in (("seed", cfg.get("seed", 0)),
+                       ("data.context", OmegaConf.select(cfg, "data.context", default=0))):
+        problem = type_problem(key, value, int)
+        if problem:
+            raise InputError(problem)
     # the cache decides the real vocabulary; any positive size checks the rest
     GPTConfig.from_dict({**OmegaConf.to_container(cfg.model, resolve=True), "vocab_size": 1})
     module = OmegaConf.to_container(cfg.module, resolve=True)
