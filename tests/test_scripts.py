@@ -70,3 +70,24 @@ def test_eos_probe_refuses_a_run_without_its_name(tmp_path):
     assert proc.stderr.strip().splitlines()[-1] == (
         "eos_probe.py: error: 'runs/a.ckpt': expected NAME=RUN_DIR (a run folder holding "
         "checkpoints/)")
+
+
+def test_quantize_tokens_measures_the_snapped_offsets(tmp_path, capsys):
+    """The study behind `data.quantize`: on a 256 grid more offset low bytes are 0, their
+    entropy is lower and BPE needs fewer ids per shape than unsnapped; a grid of 1 cell
+    is refused."""
+    spec = importlib.util.spec_from_file_location("quantize_tokens",
+                                                  EXPERIMENTS / "quantize_tokens.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    out = tmp_path / "q.md"
+    study.main(["-n", "2", "--levels", "0", "256", "--vocab-size", "600", "-o", str(out)])
+    rows = [line.split("|")[1:-1] for line in out.read_text().splitlines()
+            if line.startswith("| none") or line.startswith("| 256")]
+    (raw, snapped) = [[cell.strip() for cell in row] for row in rows]
+    assert float(snapped[5]) < float(raw[5])  # low-byte entropy
+    assert int(snapped[6].rstrip("%")) > int(raw[6].rstrip("%"))  # zero low bytes
+    assert int(snapped[7]) < int(raw[7])  # BPE ids per held-out shape
+    with pytest.raises(SystemExit):
+        study.main(["--levels", "1"])
+    assert "--levels" in capsys.readouterr().err
