@@ -53,6 +53,25 @@ def test_penalties_and_no_normalize(tmp_path):
     assert np.allclose(np.sort(psc.lod().vertices, 0), np.sort(raw.vertices, 0))
 
 
+def test_quantize_snaps_the_normalized_mesh_as_a_cache_does(tmp_path):
+    """`--quantize L` is `data.quantize=L` for one file: the PSC's full level lies on the
+    grid (PSC files keep float64 offsets, so to float rounding), its header says so; a
+    grid of one cell and --no-normalize are refused in one line."""
+    from armesh.geometry.grid import cell_centres, grid_cells
+
+    psc_path = tmp_path / "s.psc.jsonl"
+    assert main(["encode", str(SUZANNE), "-o", str(psc_path), "-q", "--quantize", "64"]) == 0
+    psc = PSC.load(psc_path)
+    v = psc.lod().vertices
+    assert np.abs(v - cell_centres(grid_cells(v, 64), 64)).max() < 1e-9
+    assert psc.meta["source"]["quantize"] == 64
+    assert psc.n_vertices < load(SUZANNE)[0].n_vertices  # vertices in one cell merged
+    for extra in (["--quantize", "1"], ["--quantize", "64", "--no-normalize"]):
+        code, _, err = run_cli("encode", SUZANNE, "-o", tmp_path / "x.psc.jsonl", *extra)
+        assert code == 2 and "--quantize" in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1 and not (tmp_path / "x.psc.jsonl").exists()
+
+
 def test_demo(tmp_path):
     code, out, err = run_cli("demo", "-o", tmp_path, "-q")
     assert code == 0, err

@@ -56,6 +56,9 @@ def add_mesh_options(p) -> None:
     p.add_argument("--no-normalize", action="store_true",
                    help="keep the file's coordinates (default: fit into [-0.5, 0.5]^3)")
     add_merge_tolerance(p)
+    p.add_argument("--quantize", type=int, metavar="L",
+                   help="snap the normalized mesh to L grid cells per axis, as a cache with "
+                        "data.quantize=L does before GSlim (default: no snapping)")
 
 
 def add_merge_tolerance(p) -> None:
@@ -107,9 +110,22 @@ def gslim_settings(args):
 
 
 def load_mesh(path, args):
+    """(complex, LoadReport) of a mesh file as the mesh options say."""
+    from armesh.geometry.grid import check_levels, snap_to_grid
     from armesh.geometry.io import load
 
-    return load(path, normalize=not args.no_normalize, merge_tolerance=args.merge_tolerance)
+    levels = getattr(args, "quantize", None)
+    if levels is not None:
+        try:
+            check_levels(levels, "--quantize")
+        except ValueError as exc:
+            raise CLIError(str(exc)) from None
+        if args.no_normalize:
+            raise CLIError("--quantize snaps the unit cube [-0.5, 0.5]^3: it cannot be used "
+                           "with --no-normalize")
+    sc, report = load(path, normalize=not args.no_normalize,
+                      merge_tolerance=args.merge_tolerance)
+    return (snap_to_grid(sc, levels) if levels is not None else sc), report
 
 
 def encode_file(path, args):
@@ -118,7 +134,9 @@ def encode_file(path, args):
 
     sc, report = load_mesh(path, args)
     psc = encode(sc, gslim_settings(args), progress=not args.quiet)
-    psc.meta["source"] = {"path": str(path), **sc.summary(), "load": report.as_dict()}
+    psc.meta["source"] = {"path": str(path), **sc.summary(), "load": report.as_dict(),
+                          **({"quantize": args.quantize} if getattr(args, "quantize", None)
+                             else {})}
     return sc, psc
 
 
