@@ -135,6 +135,19 @@ def test_mesh_folder_says_what_it_skipped_and_what_it_holds(tmp_path):
         shapes = list(mesh_folder(tmp_path))
     assert [(s.name, s.category) for s in shapes] == [("chair/a", "chair"), ("lamp/c", "lamp")]
     assert [s.name for s in mesh_folder(tmp_path, categories=["lamp"])] == ["lamp/c"]
+    for k in range(6):  # the warning names five skipped files with their reasons
+        (tmp_path / "chair" / f"x{k}.obj").write_text("v 0 0 nan\nf 1 1 1\n")
+    with pytest.warns(UserWarning) as caught:
+        list(mesh_folder(tmp_path))
+    message = str(caught[0].message)
+    assert "skipped 7 of 9 mesh files" in message and message.count("NaN or infinite") == 4
+    assert "b.obj: empty file" in message and message.endswith("; and 2 more")
+    big = tmp_path / "big"
+    big.mkdir()
+    (big / "a.obj").write_text(triangle)
+    (big / "b.obj").write_text(triangle + "v 0 0 1\nf 1 2 4\n")
+    with pytest.warns(UserWarning, match=r"skipped 1 of 2 meshes over 1 triangles"):
+        assert len(list(mesh_folder(big, max_faces=1, simplify_over_budget=False))) == 1
     (tmp_path / "broken").mkdir()
     (tmp_path / "broken" / "d.obj").write_text("")
     with pytest.raises(DataError, match=r"none of its 1 mesh files could be read \(first: "

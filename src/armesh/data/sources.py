@@ -22,6 +22,8 @@ from armesh.geometry.io import (MESH_SUFFIXES, MeshError, check_arrays, clean, l
 __all__ = ["Shape", "DataError", "procedural", "shapenet_meshgpt", "mesh_folder",
            "simplify_to_triangles", "first_per_category", "SHAPENET_SYNSETS"]
 
+NAMED_SKIPS = 5  # unreadable files a mesh folder's warning names, with their reasons
+
 # ShapeNetCore synset ids of the paper's fine-tuning categories (and a few common others)
 SHAPENET_SYNSETS = {
     "03001627": "chair", "04379243": "table", "02828884": "bench", "03636649": "lamp",
@@ -173,8 +175,10 @@ def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
     (ShapeNetCore and Thingi10K layouts), "none" for a file at the top. Meshes over
     `max_faces` triangles are simplified with GSlim to the budget, or skipped when
     `simplify_over_budget` is false. A file that cannot be read is skipped (a big
-    collection has some) and counted in one warning at the end; a folder with nothing
-    in `categories`, or nothing readable, is a DataError that says what it holds."""
+    collection has some); one warning at the end counts them and names the first
+    `NAMED_SKIPS` with their reasons, another counts the meshes skipped as over budget. A
+    folder with nothing in `categories`, or nothing readable, is a DataError that says
+    what it holds."""
     root = _require_path(path, key)
     files = sorted(p for p in root.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
     if not files:
@@ -187,7 +191,7 @@ def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
         raise DataError(f"{key}={root}: none of its mesh files is in the wanted categories "
                         f"{sorted(wanted)} (data.categories); its categories, from the first "
                         f"subfolder: {found}, e.g. data.categories=[{','.join(found)}]")
-    unreadable = []
+    unreadable, over_budget = [], 0
     for file in files:
         rel = file.relative_to(root)
         try:
@@ -197,6 +201,7 @@ def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
             continue
         if sc.n_triangles > max_faces:
             if not simplify_over_budget:
+                over_budget += 1
                 continue
             sc = simplify_to_triangles(sc, max_faces)
         yield Shape(str(rel.with_suffix("")), category_of[file], sc)
@@ -204,8 +209,13 @@ def mesh_folder(path, max_faces: int = 800, simplify_over_budget: bool = True,
         raise DataError(f"{key}={root}: none of its {len(files)} mesh files could be read "
                         f"(first: {unreadable[0]})")
     if unreadable:
+        more = len(unreadable) - NAMED_SKIPS
         warnings.warn(f"{key}={root}: skipped {len(unreadable)} of {len(files)} mesh files "
-                      f"that could not be read (first: {unreadable[0]})", stacklevel=2)
+                      f"that could not be read: {'; '.join(unreadable[:NAMED_SKIPS])}"
+                      + (f"; and {more} more" if more > 0 else ""), stacklevel=2)
+    if over_budget:
+        warnings.warn(f"{key}={root}: skipped {over_budget} of {len(files)} meshes over "
+                      f"{max_faces} triangles (simplify_over_budget is false)", stacklevel=2)
 
 
 def _folder_category(file: Path, root: Path) -> str:
