@@ -119,18 +119,18 @@ def check_settings(cfg) -> None:
     the sampling defaults are first used at the very end, when SampleAtEnd draws."""
     from omegaconf import OmegaConf
 
+    from armesh.data.datamodule import ARGUMENT_TYPES, argument_problem
     from armesh.errors import InputError, type_problem
     from armesh.generate.sampler import SAMPLING_DEFAULTS
     from armesh.generate.samples import SampleSettings, SamplingError
     from armesh.model.module import OPTIMIZER_RULES, check_optimizer
     from armesh.model.network import GPTConfig
 
-    # model.max_seq_len interpolates data.context: name the key the user set
-    for key, value in (("seed", cfg.get("seed", 0)),
-                       ("data.context", OmegaConf.select(cfg, "data.context", default=0))):
-        problem = type_problem(key, value, int)
-        if problem:
-            raise InputError(problem)
+    data = cfg.get("data") or {}
+    problem = type_problem("seed", cfg.get("seed", 0), int) or argument_problem(
+        {key: data[key] for key in ARGUMENT_TYPES if key in data})
+    if problem:  # the data module's arguments before the model's: its keys interpolate them
+        raise InputError(problem)
     # the cache decides the real vocabulary; any positive size checks the rest
     GPTConfig.from_dict({**OmegaConf.to_container(cfg.model, resolve=True), "vocab_size": 1})
     module = OmegaConf.to_container(cfg.module, resolve=True)

@@ -111,15 +111,14 @@ def gslim_settings(args):
 
 def load_mesh(path, args):
     """(complex, LoadReport) of a mesh file as the mesh options say."""
-    from armesh.geometry.grid import check_levels, snap_to_grid
+    from armesh.geometry.grid import levels_problem, snap_to_grid
     from armesh.geometry.io import load
 
-    levels = getattr(args, "quantize", None)
+    levels = args.quantize
     if levels is not None:
-        try:
-            check_levels(levels, "--quantize")
-        except ValueError as exc:
-            raise CLIError(str(exc)) from None
+        problem = levels_problem(levels, "--quantize")
+        if problem:
+            raise CLIError(problem)
         if args.no_normalize:
             raise CLIError("--quantize snaps the unit cube [-0.5, 0.5]^3: it cannot be used "
                            "with --no-normalize")
@@ -135,8 +134,7 @@ def encode_file(path, args):
     sc, report = load_mesh(path, args)
     psc = encode(sc, gslim_settings(args), progress=not args.quiet)
     psc.meta["source"] = {"path": str(path), **sc.summary(), "load": report.as_dict(),
-                          **({"quantize": args.quantize} if getattr(args, "quantize", None)
-                             else {})}
+                          **({"quantize": args.quantize} if args.quantize else {})}
     return sc, psc
 
 

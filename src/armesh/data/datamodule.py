@@ -30,7 +30,8 @@ from armesh.errors import type_problem
 from armesh.tokens.state import N_STATE, id_states
 
 __all__ = ["TokenShards", "pack_rows", "decoded_records", "decoded_shapes", "cache_tokenizer",
-           "sequence_decoder", "grammar_states_of", "ARMeshDataModule"]
+           "sequence_decoder", "grammar_states_of", "ARMeshDataModule", "ARGUMENT_TYPES",
+           "argument_problem"]
 
 IGNORE = -100
 
@@ -223,6 +224,24 @@ class _Packed(IterableDataset):
 _Base = L.LightningDataModule if L is not None else object
 
 
+# the data module's own arguments (the rest are PreprocessSettings fields, checked there)
+ARGUMENT_TYPES = {"context": int, "rows_per_batch": int, "num_workers": int,
+                  "preprocess_workers": int, "filter_categories": list | None}
+
+
+def argument_problem(arguments: dict) -> str | None:
+    """The first of the data module's own `arguments` (name -> value) whose value does
+    not fit its type, as "data.name=value; expected ..."; `armesh.train` checks them
+    before the model's settings, some of which interpolate them (model.max_seq_len is
+    ${data.context})."""
+    for name, hint in ARGUMENT_TYPES.items():
+        if name in arguments:
+            problem = type_problem(f"data.{name}", arguments[name], hint)
+            if problem:
+                return problem
+    return None
+
+
 class ARMeshDataModule(_Base):
     """Builds (or reuses) the token cache, then streams packed batches.
 
@@ -238,14 +257,11 @@ class ARMeshDataModule(_Base):
                  preprocess_workers=1, cache_root="data/cache", seed=0, grammar_state=False,
                  **settings):
         super().__init__()
-        for name, value, hint in (("context", context, int),
-                                  ("rows_per_batch", rows_per_batch, int),
-                                  ("num_workers", num_workers, int),
-                                  ("preprocess_workers", preprocess_workers, int),
-                                  ("filter_categories", filter_categories, list | None)):
-            problem = type_problem(f"data.{name}", value, hint)
-            if problem:
-                raise DataError(problem)
+        problem = argument_problem(dict(
+            context=context, rows_per_batch=rows_per_batch, num_workers=num_workers,
+            preprocess_workers=preprocess_workers, filter_categories=filter_categories))
+        if problem:
+            raise DataError(problem)
         self.settings = PreprocessSettings(source=dict(source), categories=list(categories),
                                            seed=seed, **settings)
         self.cache_root, self.context, self.rows = cache_root, context, rows_per_batch

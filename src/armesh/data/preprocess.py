@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from armesh import __version__
-from armesh.geometry.grid import check_levels
+from armesh.geometry.grid import levels_problem
 from armesh.geometry.io import atomic_write
 from armesh.data.sources import DataError
 from armesh.errors import field_type_problem, is_number
@@ -75,11 +75,9 @@ class PreprocessSettings:
         except ValueError as exc:
             raise DataError(f"data.{exc}") from None
         check_augment_scale(self.augment_scale)
-        if self.quantize is not None:
-            try:
-                check_levels(self.quantize, "data.quantize")
-            except ValueError as exc:
-                raise DataError(str(exc)) from None
+        problem = None if self.quantize is None else levels_problem(self.quantize, "data.quantize")
+        if problem:
+            raise DataError(problem)
         if self.n_augment < 0:
             raise DataError(f"data.n_augment={self.n_augment}; expected >= 0 copies")
         if not 0 <= self.val_fraction < 1:

@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from armesh.errors import setting_problem
 from armesh.geometry.complex import SimplicialComplex
 
-__all__ = ["grid_cells", "cell_centres", "check_levels", "snap_to_grid"]
+__all__ = ["grid_cells", "cell_centres", "levels_problem", "check_levels", "snap_to_grid"]
 
 
 def grid_cells(vertices, levels: int) -> np.ndarray:
@@ -34,10 +35,17 @@ def cell_centres(cells, levels: int) -> np.ndarray:
     return (np.asarray(cells, dtype=np.float64) + 0.5) / levels - 0.5
 
 
+def levels_problem(levels, name: str = "levels") -> str | None:
+    """None where `levels` is a whole number of cells >= 2, else "name=value; expected ..."."""
+    return setting_problem(name, levels, int, lambda n: n >= 2,
+                           "a whole number of grid cells >= 2")
+
+
 def check_levels(levels, name: str = "levels") -> None:
     """A ValueError naming `name` unless `levels` is a whole number of cells >= 2."""
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 2:
-        raise ValueError(f"{name}={levels!r}; expected a whole number of grid cells >= 2")
+    problem = levels_problem(levels, name)
+    if problem:
+        raise ValueError(problem)
 
 
 def snap_to_grid(sc: SimplicialComplex, levels: int) -> SimplicialComplex:
