@@ -228,6 +228,31 @@ def test_obj_rewrite_keeps_every_other_byte(tmp_path, tube):
     assert np.abs(new - read_arrays(tube)[0]).max() > 0
 
 
+def test_obj_rewrite_follows_continued_lines_and_comments(tmp_path, tube):
+    """A `v` line continued with a backslash is rewritten as one line (the reader joins
+    it), a comment after the coordinates stays, and a comment continued over a `v` line
+    hides it from both the reader and the rewrite."""
+    lines = tube.read_bytes().splitlines(keepends=True)
+    v_rows = [i for i, line in enumerate(lines) if line.startswith(b"v ")]
+    first, second = lines[v_rows[0]].split(), lines[v_rows[1]].rstrip(b"\r\n")
+    lines[v_rows[0]] = b" ".join(first[:3]) + b" \\\n" + b" ".join(first[3:]) + b"\n"
+    lines[v_rows[1]] = second + b"#kept\n"
+    lines.insert(v_rows[2], b"# hides the next line \\\nv 9 9 9\n")
+    fine = tmp_path / "fine.obj"
+    fine.write_bytes(b"".join(lines))
+    assert len(read_arrays(fine)[0]) == len(read_arrays(tube)[0])
+    sk = make_skeleton(fine, 20)
+    save_skeleton(sk, tmp_path / "skel.obj")
+    _, moved, _ = local_edit(sk, *cleaned(fine, sk))
+    write_moved(tmp_path / "moved.obj", sk, moved)
+    out = tmp_path / "out.obj"
+    new = edit_file(fine, tmp_path / "skel.obj", tmp_path / "moved.obj", out)
+    assert np.array_equal(read_arrays(out)[0], new)
+    text = out.read_bytes()
+    assert b"#kept\n" in text and b"# hides the next line \\\nv 9 9 9\n" in text
+    assert len(text.splitlines()) == len(fine.read_bytes().splitlines()) - 1  # joined
+
+
 def test_suzanne_quads_and_other_formats(tmp_path, suzanne_skeleton):
     save_skeleton(suzanne_skeleton, tmp_path / "skel.obj")
     _, moved, _ = local_edit(suzanne_skeleton, *cleaned(SUZANNE, suzanne_skeleton))

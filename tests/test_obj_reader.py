@@ -60,6 +60,10 @@ VALID = {
     "bom": "\ufeffv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n",  # line 1: kind "\\ufeffv"
     "unicode-digits": "v \u0661 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 \u0663\n",
     "separator-controls": "v 0\x1c0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    "comment-after-face": "v 0 0 0\nv 1 0 0 # x\nv 0 1 0\nf 1 2 3 # a comment\nl 1 2#c\n",
+    "line-continuation": "v 0 0 \\\n0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2\\\n3 \\\r\n4\n",
+    "continuation-at-end": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 \\",
+    "comment-lines": "## header ##\n#v 9 9 9\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
 }
 
 
@@ -72,9 +76,32 @@ def test_unusual_valid_files_read_the_same(tmp_path, name):
 
 def test_fast_path_hands_back_what_only_the_reference_reads():
     assert native.read_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n") is not None
+    assert native.read_obj(VALID["comment-lines"].encode()) is not None
     for text in (VALID["underscores"], VALID["nan-and-inf"], VALID["overflow"],
-                 VALID["unicode-comment"], VALID["bom"]):
+                 VALID["unicode-comment"], VALID["bom"], VALID["comment-after-face"],
+                 VALID["line-continuation"]):
         assert native.read_obj(text.encode("utf-8")) is None
+
+
+def test_continued_lines_and_trailing_comments_read_as_the_joined_line(tmp_path):
+    """A backslash joins a line to the next (with a space: '2\\' + '3' is two corners),
+    and '#' ends a line anywhere, as in the files exporters write."""
+    path = tmp_path / "m.obj"
+    path.write_text(VALID["line-continuation"])
+    vertices, edges, triangles = io.read_arrays(path)
+    assert vertices.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]
+    assert triangles.tolist() == [[0, 1, 2], [0, 2, 3]] and edges.size == 0
+    path.write_text(VALID["comment-after-face"])
+    vertices, edges, triangles = io.read_arrays(path)
+    assert len(vertices) == 3 and triangles.tolist() == [[0, 1, 2]]
+    assert edges.tolist() == [[0, 1]]
+
+
+def test_an_error_in_a_continued_line_names_its_first_line(tmp_path):
+    path = tmp_path / "m.obj"
+    path.write_text(MALFORMED["continued-into-error"])
+    with pytest.raises(io.MeshError, match=r"m\.obj:4: vertex index 9 out of range"):
+        io.read_arrays(path)
 
 
 MALFORMED = {
@@ -88,10 +115,11 @@ MALFORMED = {
     "two-corners": "v 0 0 0\nv 1 0 0\nf 1 2\n",
     "one-point-line": "v 0 0 0\nl 1\n",
     "bare-l": "v 0 0 0\nl\n",
-    "comment-after-face": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 # a comment\n",
     "letters-in-face": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf a b c\n",
     "empty-before-slash": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 /2 3\n",
-    "line-continuation": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 \\\n3\n",
+    "continued-into-error": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 \\\n9\n",
+    "comment-cuts-vertex": "v 0 0 # 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    "continued-comment": "v 0 0 0\nv 1 0 0\n# c \\\nv 0 1 0\nf 1 2 3\n",
     "crlf-error-line": "v 0 0 0\r\nv 1 0 0\r\n\r\nf 1 2 7\r\n",
     "lone-cr-error-line": "v 0 0 0\rv 1 0 0\r\rf 1 2 7\r",
     "non-ascii-error": "# \u00e9\nv 0 0 0\nf 1 2 3\n",
@@ -142,6 +170,6 @@ def test_mutated_files_read_or_fail_the_same(tmp_path):
             "p 3\nvn 0 0 1\n# c\n")
     path = tmp_path / "m.obj"
     for _ in range(300):
-        path.write_bytes(_mutated(base, rng, "0123456789 \t\n\r/-+.eEfvlpn#x_\x0b\x0c\xe9")
+        path.write_bytes(_mutated(base, rng, "0123456789 \t\n\r/-+.eEfvlpn#x_\x0b\x0c\xe9\\")
                          .encode("utf-8"))
         assert _outcome(path, "native") == _outcome(path, "python")

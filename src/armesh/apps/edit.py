@@ -76,7 +76,7 @@ def _raw_displacements(raw, skeleton: Skeleton, moved, where, **options) -> np.n
 
 
 # ------------------------------------------------------------------ OBJ rewrite
-_TOKEN = re.compile(rb"\S+")
+_TOKEN = re.compile(rb"[^\s#]+")  # a '#' starts a comment, even inside a token
 
 
 def _is_v_line(line: bytes) -> bool:
@@ -91,17 +91,38 @@ def _replace_coordinates(line: bytes, xyz) -> bytes:
     return line
 
 
+def _obj_line_groups(lines):
+    """The physical lines of each OBJ line, and that line joined (a trailing backslash
+    continues a line on the next, as the reader in geometry.io reads it)."""
+    group = []
+    for line in lines:
+        group.append(line)
+        if not line.rstrip(b"\r\n").endswith(b"\\"):
+            yield group, _joined(group)
+            group = []
+    if group:
+        yield group, _joined(group)
+
+
+def _joined(group) -> bytes:
+    body = [line.rstrip(b"\r\n") for line in group]
+    body = [b[:-1] if b.endswith(b"\\") else b for b in body]
+    return b" ".join(body) + group[-1][len(group[-1].rstrip(b"\r\n")):]
+
+
 def _rewrite_obj(src, dst, vertices) -> None:
-    """Copy an OBJ with only the coordinates of its `v` lines replaced."""
+    """Copy an OBJ with only the coordinates of its `v` lines replaced (a `v` line
+    continued over several lines is written as one)."""
     lines = Path(src).read_bytes().splitlines(keepends=True)
     out, k = [], 0
-    for line in lines:
-        if _is_v_line(line):
-            if k >= len(vertices):
-                raise MeshError(f"{src}: more 'v' lines than the {len(vertices)} read")
-            line = _replace_coordinates(line, vertices[k])
-            k += 1
-        out.append(line)
+    for group, line in _obj_line_groups(lines):
+        if not _is_v_line(line):
+            out.extend(group)
+            continue
+        if k >= len(vertices):
+            raise MeshError(f"{src}: more 'v' lines than the {len(vertices)} read")
+        out.append(_replace_coordinates(line, vertices[k]))
+        k += 1
     if k != len(vertices):
         raise MeshError(f"{src}: found {k} 'v' lines but read {len(vertices)} vertices")
     with atomic_write(dst, "wb") as f:

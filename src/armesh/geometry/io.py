@@ -1,6 +1,7 @@
 """Loading, cleaning, normalizing and saving simplicial complexes.
 
-Formats: OBJ (`v`, `f`, `l`, `p`; polygons fan-triangulated from their first corner),
+Formats: OBJ (`v`, `f`, `l`, `p`; polygons fan-triangulated from their first corner;
+`#` comments anywhere in a line and `\\` line continuations),
 OFF with its [ST][C][N] variants, STL and ASCII PLY (own readers, in `off`, `stl` and
 `ply`: a file cut short is an error, not fewer triangles), binary PLY and GLB/GLTF
 (through trimesh, which checks their lengths). Saving:
@@ -188,10 +189,32 @@ def _read_obj(path):
     return _read_obj_reference(path)
 
 
+def _obj_logical_lines(f):
+    """(number of its first physical line, text) of each logical line of an OBJ file.
+
+    The format continues a line that ends in a backslash on the next one; the pieces are
+    joined with a space, so that no two numbers run together. A '#' then starts a comment
+    anywhere in the joined line (exporters append them to `v` and `f` lines), so a
+    continued comment hides the lines it continues into, as in C."""
+    first_no, pieces = None, []
+    for line_no, line in enumerate(f, 1):
+        text = line.rstrip("\n")
+        if first_no is None:
+            first_no = line_no
+        if text.endswith("\\"):
+            pieces.append(text[:-1])
+            continue
+        pieces.append(text)
+        yield first_no, " ".join(pieces).split("#", 1)[0]
+        first_no, pieces = None, []
+    if pieces:  # a backslash on the last line continues into nothing
+        yield first_no, " ".join(pieces).split("#", 1)[0]
+
+
 def _read_obj_reference(path):
     vertices, edges, triangles = [], [], []
     with open(path, "r", encoding="utf-8", errors="replace") as f:
-        for line_no, line in enumerate(f, 1):
+        for line_no, line in _obj_logical_lines(f):
             parts = line.split()
             if not parts:
                 continue

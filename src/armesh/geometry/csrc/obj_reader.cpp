@@ -12,10 +12,11 @@ bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\v' || c == '\f'; 
 bool is_digit(char c) { return c >= '0' && c <= '9'; }
 
 // Bytes the reference may read differently: non-ASCII (decoded as UTF-8, with Unicode
-// whitespace and digits) and \x1c..\x1f (whitespace to str.split()).
+// whitespace and digits), \x1c..\x1f (whitespace to str.split()) and the backslash
+// (a line continuation, which can join a skipped line to a read one).
 bool refused(char c) {
     const auto u = static_cast<unsigned char>(c);
-    return u >= 0x80 || (u >= 0x1c && u <= 0x1f);
+    return u >= 0x80 || (u >= 0x1c && u <= 0x1f) || c == '\\';
 }
 
 // A decimal number as Python's float() reads it, in the plain form only: sign, digits,
@@ -75,6 +76,7 @@ bool read_obj_fast(std::string_view text, ObjArrays& out) {
         // one line: up to \n, \r\n or a lone \r (Python's universal newlines)
         size_t j = i;
         tokens.clear();
+        bool comment_line = false;
         while (j < n && text[j] != '\n' && text[j] != '\r') {
             if (refused(text[j])) return false;
             if (is_blank(text[j])) {
@@ -82,8 +84,12 @@ bool read_obj_fast(std::string_view text, ObjArrays& out) {
                 continue;
             }
             const size_t start = j;
+            if (tokens.empty() && text[j] == '#') comment_line = true;
             while (j < n && text[j] != '\n' && text[j] != '\r' && !is_blank(text[j])) {
                 if (refused(text[j])) return false;
+                // a '#' later in a line starts a comment for the reference; which line
+                // that leaves is its call (whole-line comments are read here)
+                if (text[j] == '#' && !comment_line) return false;
                 ++j;
             }
             tokens.push_back(text.substr(start, j - start));
