@@ -280,12 +280,27 @@ def test_a_mangled_file_gives_a_mesh_or_a_mesh_error_and_nothing_else(tmp_path, 
                 pass
 
 
-def test_a_signalling_nan_in_a_binary_stl_is_named_without_a_warning(tmp_path):
+def _binary_stl_of_snans():
     records = np.zeros(1, dtype=[("normal", "<f4", 3), ("corners", "<u4", (3, 3)),
                                  ("attribute", "<u2")])
     records["corners"] = 0x7F800001  # float32 signalling NaN: its cast to float64 warns
-    path = tmp_path / "snan.stl"
-    path.write_bytes(bytes(80) + np.uint32(1).tobytes() + records.tobytes())
+    return bytes(80) + np.uint32(1).tobytes() + records.tobytes()
+
+
+def _binary_ply_of_snans():
+    header = (b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+              b"property float y\nproperty float z\nelement face 1\n"
+              b"property list uchar int vertex_indices\nend_header\n")
+    vertices = np.full((3, 3), 0x7F800001, dtype="<u4")  # read by trimesh, cast to float64
+    face = np.uint8(3).tobytes() + np.arange(3, dtype="<i4").tobytes()
+    return header + vertices.tobytes() + face
+
+
+@pytest.mark.parametrize("suffix,make", [(".stl", _binary_stl_of_snans),
+                                         (".ply", _binary_ply_of_snans)], ids=["stl", "ply"])
+def test_a_signalling_nan_in_a_binary_file_is_named_without_a_warning(tmp_path, suffix, make):
+    path = tmp_path / f"snan{suffix}"
+    path.write_bytes(make())
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with pytest.raises(MeshError, match="NaN or infinite"):

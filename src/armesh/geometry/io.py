@@ -257,7 +257,8 @@ def _read_with_trimesh(path):
     import trimesh
 
     try:
-        loaded = trimesh.load(str(path), process=False, force="mesh")
+        with np.errstate(invalid="ignore"):  # a signalling NaN: `check_arrays` names it
+            loaded = trimesh.load(str(path), process=False, force="mesh")
     except Exception as exc:  # trimesh raises many types on bad files
         raise MeshError(f"{path}: cannot parse file ({type(exc).__name__}: {exc})") from None
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
