@@ -22,7 +22,8 @@ from armesh.geometry.grid import snap_to_grid
 from armesh.geometry.gslim import encode
 from armesh.geometry.io import atomic_write
 from armesh.tokens.bpe import BPETokenizer
-from armesh.tokens.layout import FP16_0, encode_psc, split_segments
+from armesh.tokens.layout import (FP16_0, OFFSET_HIGH_BYTES, OFFSET_LOW_BYTES, encode_psc,
+                                   split_segments)
 
 
 def entropy(counts: Counter) -> float:
@@ -43,9 +44,9 @@ def measure(shapes, levels: int, vocab_size: int) -> dict:
         tokens, segments = encode_psc(psc, category=0)
         sequences.append((tokens, segments))
         n_vertices += psc.n_vertices
-        for a, _ in segments[1:]:  # a split: vsid (2), high bytes (3), low bytes (3), ...
-            high.update((tokens[a + 2:a + 5] - FP16_0).tolist())
-            low.update((tokens[a + 5:a + 8] - FP16_0).tolist())
+        for a, b in segments[1:]:
+            high.update((tokens[a:b][OFFSET_HIGH_BYTES] - FP16_0).tolist())
+            low.update((tokens[a:b][OFFSET_LOW_BYTES] - FP16_0).tolist())
     bpe = BPETokenizer.train([split_segments(t, s) for t, s in sequences[::2]],
                              vocab_size=vocab_size, n_categories=1)
     held_out = sequences[1::2]

@@ -5,7 +5,7 @@ from armesh.data.procedural import generate
 from armesh.geometry.complex import SimplicialComplex
 from armesh.geometry.grid import cell_centres, check_levels, grid_cells, snap_to_grid
 from armesh.geometry.gslim import encode
-from armesh.tokens.layout import FP16_0, encode_psc
+from armesh.tokens.layout import FP16_0, OFFSET_LOW_BYTES, encode_psc
 
 
 def test_a_snapped_complex_has_its_vertices_on_cell_centres():
@@ -37,7 +37,7 @@ def test_snapped_offsets_have_mostly_zero_low_bytes():
     significant bits, so most low bytes are 0; unsnapped, most are not."""
     def zero_low_bytes(sc):
         tokens, segments = encode_psc(encode(sc))
-        low = np.concatenate([tokens[a + 5:a + 8] for a, _ in segments[1:]]) - FP16_0
+        low = np.concatenate([tokens[a:b][OFFSET_LOW_BYTES] for a, b in segments[1:]]) - FP16_0
         return float(np.mean(low == 0))
 
     shapes = [generate(category, 0) for category in ("chair", "table", "bench", "lamp")]

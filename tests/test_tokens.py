@@ -4,8 +4,9 @@ import pytest
 from armesh.geometry.gslim import GSlim, encode, simplify_to
 from armesh.geometry.io import load
 from armesh.geometry.psc import PSC, Split, V0
-from armesh.tokens.layout import (BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0, PAD,
-                                  TokenError, VLABEL0, encode_psc, fp16_bytes, fp16_from_bytes)
+from armesh.tokens.layout import (BOS, CATEGORY0, ELABEL0, EOS, FLABEL0, FP16_0, MID0,
+                                  OFFSET_HIGH_BYTES, OFFSET_LOW_BYTES, PAD, TokenError, VLABEL0,
+                                  encode_psc, fp16_bytes, fp16_from_bytes)
 from armesh.tokens.decode import decode_tokens, iter_decode
 
 from conftest import ALL_MESHES, SHARED_MESHES, assert_valid, mesh_id
@@ -40,6 +41,9 @@ def test_layout_of_one_split():
     split = tokens[segments[1][0]:segments[1][1]]
     assert split[:2].tolist() == [0, 0]
     assert fp16_from_bytes(split[2:8] - FP16_0).tolist() == [0.5, -0.25, 1.0]
+    offset = fp16_bytes([(0.5, -0.25, 1.0)])[0]
+    assert (split[OFFSET_HIGH_BYTES] - FP16_0).tolist() == offset[:3].tolist()
+    assert (split[OFFSET_LOW_BYTES] - FP16_0).tolist() == offset[3:].tolist()
     assert split[8] == VLABEL0 + 1 and split[9] == MID0 + 1 and len(split) == 10
     with pytest.raises(TokenError, match="category -1"):  # CATEGORY0 - 1 is PAD
         encode_psc(psc, category=-1)

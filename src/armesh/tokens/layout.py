@@ -37,7 +37,8 @@ from armesh.geometry.psc import PSC, PSCError, Replay, Split, V0, E0, F0
 
 __all__ = ["BYTE0", "FP16_0", "VLABEL0", "FLABEL0", "ELABEL0", "MID0", "N_SPLIT_SYMBOLS",
            "BOS", "EOS", "PAD", "CATEGORY0", "MAX_VERTICES", "TokenError", "encode_psc",
-           "split_segments", "fp16_bytes", "fp16_from_bytes", "FP16_HIGH_VALID"]
+           "split_segments", "fp16_bytes", "fp16_from_bytes", "FP16_HIGH_VALID",
+           "OFFSET_HIGH_BYTES", "OFFSET_LOW_BYTES"]
 
 BYTE0 = 0
 FP16_0 = 256
@@ -49,6 +50,10 @@ N_SPLIT_SYMBOLS = 523  # ids 0..522 make up splits and the root: the BPE alphabe
 BOS, EOS, PAD = 523, 524, 525
 CATEGORY0 = 526
 MAX_VERTICES = 65536
+
+# where a split's offset lies among its tokens (after the 2 vsid bytes)
+OFFSET_HIGH_BYTES = slice(2, 5)  # x, y, z
+OFFSET_LOW_BYTES = slice(5, 8)
 
 # a high byte whose 5 exponent bits are all ones encodes inf or NaN
 FP16_HIGH_VALID = np.array([(b & 0x7C) != 0x7C for b in range(256)])
