@@ -205,13 +205,19 @@ def test_points_only_complex_takes_targets():
 
 
 # ------------------------------------------------------------------ output files
-def test_obj_rewrite_keeps_every_other_byte(tmp_path, tube):
-    sk = make_skeleton(tube, 20)
+def edited_obj(tmp_path, fine):
+    """Skeleton (20 vertices) of `fine`, a local edit of it, and the edited OBJ: (its path,
+    the new vertices)."""
+    sk = make_skeleton(fine, 20)
     save_skeleton(sk, tmp_path / "skel.obj")
-    _, moved, _ = local_edit(sk, *cleaned(tube, sk))
+    _, moved, _ = local_edit(sk, *cleaned(fine, sk))
     write_moved(tmp_path / "moved.obj", sk, moved)
     out = tmp_path / "out.obj"
-    new = edit_file(tube, tmp_path / "skel.obj", tmp_path / "moved.obj", out)
+    return out, edit_file(fine, tmp_path / "skel.obj", tmp_path / "moved.obj", out)
+
+
+def test_obj_rewrite_keeps_every_other_byte(tmp_path, tube):
+    out, new = edited_obj(tmp_path, tube)
     before = tube.read_bytes().splitlines(keepends=True)
     after = out.read_bytes().splitlines(keepends=True)
     assert len(before) == len(after)
@@ -241,12 +247,7 @@ def test_obj_rewrite_follows_continued_lines_and_comments(tmp_path, tube):
     fine = tmp_path / "fine.obj"
     fine.write_bytes(b"".join(lines))
     assert len(read_arrays(fine)[0]) == len(read_arrays(tube)[0])
-    sk = make_skeleton(fine, 20)
-    save_skeleton(sk, tmp_path / "skel.obj")
-    _, moved, _ = local_edit(sk, *cleaned(fine, sk))
-    write_moved(tmp_path / "moved.obj", sk, moved)
-    out = tmp_path / "out.obj"
-    new = edit_file(fine, tmp_path / "skel.obj", tmp_path / "moved.obj", out)
+    out, new = edited_obj(tmp_path, fine)
     assert np.array_equal(read_arrays(out)[0], new)
     text = out.read_bytes()
     assert b"#kept\n" in text and b"# hides the next line \\\nv 9 9 9\n" in text
