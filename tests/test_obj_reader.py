@@ -64,6 +64,7 @@ VALID = {
     "line-continuation": "v 0 0 \\\n0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2\\\n3 \\\r\n4\n",
     "continuation-at-end": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 \\",
     "comment-lines": "## header ##\n#v 9 9 9\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    "backslash-inside-lines": "mtllib C:\\m\\a.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0 \\x\nf 1 2 3\n",
 }
 
 
@@ -77,6 +78,7 @@ def test_unusual_valid_files_read_the_same(tmp_path, name):
 def test_fast_path_hands_back_what_only_the_reference_reads():
     assert native.read_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n") is not None
     assert native.read_obj(VALID["comment-lines"].encode()) is not None
+    assert native.read_obj(b"mtllib C:\\m\\a.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n") is not None
     for text in (VALID["underscores"], VALID["nan-and-inf"], VALID["overflow"],
                  VALID["unicode-comment"], VALID["bom"], VALID["comment-after-face"],
                  VALID["line-continuation"]):

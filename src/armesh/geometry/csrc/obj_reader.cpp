@@ -12,11 +12,10 @@ bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\v' || c == '\f'; 
 bool is_digit(char c) { return c >= '0' && c <= '9'; }
 
 // Bytes the reference may read differently: non-ASCII (decoded as UTF-8, with Unicode
-// whitespace and digits), \x1c..\x1f (whitespace to str.split()) and the backslash
-// (a line continuation, which can join a skipped line to a read one).
+// whitespace and digits) and \x1c..\x1f (whitespace to str.split()).
 bool refused(char c) {
     const auto u = static_cast<unsigned char>(c);
-    return u >= 0x80 || (u >= 0x1c && u <= 0x1f) || c == '\\';
+    return u >= 0x80 || (u >= 0x1c && u <= 0x1f);
 }
 
 // A decimal number as Python's float() reads it, in the plain form only: sign, digits,
@@ -94,6 +93,10 @@ bool read_obj_fast(std::string_view text, ObjArrays& out) {
             }
             tokens.push_back(text.substr(start, j - start));
         }
+        // a backslash ending a line continues it, which can join a skipped line to a
+        // read one: the reference's call (a backslash inside a line, as in a Windows
+        // path after mtllib, is read here)
+        if (j > i && text[j - 1] == '\\') return false;
         i = j + (j + 1 < n && text[j] == '\r' && text[j + 1] == '\n' ? 2 : 1);
         if (tokens.empty() || tokens[0].size() != 1) continue;
         const char kind = tokens[0][0];
