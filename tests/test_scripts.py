@@ -91,3 +91,42 @@ def test_quantize_tokens_measures_the_snapped_offsets(tmp_path, capsys):
     with pytest.raises(SystemExit):
         study.main(["--levels", "1"])
     assert "--levels" in capsys.readouterr().err
+
+
+def test_offset_lengths_reads_samples_as_it_encodes_training_shapes(tmp_path, tiny_checkpoint):
+    """Samples that are the training shapes' own PSCs give the training row's medians;
+    a range's median and count are the offsets' in the files; a folder without samples
+    stops in one line naming it."""
+    import json
+
+    import numpy as np
+
+    from armesh.data.procedural import generate_set
+    from armesh.geometry.gslim import encode
+
+    samples = tmp_path / "samples"
+    samples.mkdir()
+    for i, (_, _, sc) in enumerate(generate_set(1, seed=0)):
+        encode(sc).save(samples / f"sample_{i:03d}.psc.jsonl")
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "offset_lengths.py"),
+                           str(tiny_checkpoint), f"own={samples}", "--shapes", "1",
+                           "--ranges", "0:5,10:30"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    own, training = ([cell.strip() for cell in line.split("|")[2:-1]]
+                     for line in proc.stdout.splitlines()
+                     if line.startswith("| own") or line.startswith("| training"))
+    assert own == training
+    lengths = [np.linalg.norm([json.loads(line)["offset"] for line in
+                               f.read_text().splitlines()[1:]], axis=1)
+               for f in sorted(samples.glob("*.psc.jsonl"))]
+    late = np.concatenate([a[10:30] for a in lengths])
+    assert own[1] == f"{np.median(late):.4f} ({len(late)})"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "offset_lengths.py"),
+                           str(tiny_checkpoint), f"none={empty}"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith(f"offset_lengths.py: error: {empty}: no sample_*.psc.jsonl")
