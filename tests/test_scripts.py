@@ -130,3 +130,51 @@ def test_offset_lengths_reads_samples_as_it_encodes_training_shapes(tmp_path, ti
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     line, = proc.stderr.strip().splitlines()
     assert line.startswith(f"offset_lengths.py: error: {empty}: no sample_*.psc.jsonl")
+
+
+def test_heldout_seeds_tabulates_evaluated_draws(tmp_path, tiny_checkpoint):
+    """Two evaluated draws, the model's samples and the training shapes as "samples" (all
+    near): a row each that repeats its evaluation's figures, their mean, and "near" split
+    by how samples stopped, which adds up to the draws' near."""
+    import json
+    import re
+
+    from armesh.model.checkpoint import read_checkpoint
+
+    cache = read_checkpoint(tiny_checkpoint)[1].cache_dir
+    drawn, copies = tmp_path / "drawn", tmp_path / "copies"
+    steps = [[sys.executable, "-m", "armesh.cli.main", "generate", str(tiny_checkpoint), "-n",
+              "4", "--max-tokens", "64", "-o", str(drawn), "-q"],
+             [sys.executable, str(EXPERIMENTS / "reference_samples.py"), "training", cache,
+              "-n", "1", "-o", str(copies)]]
+    evaluations = [tmp_path / "eval-drawn", tmp_path / "eval-copies"]
+    for samples, evaluation in zip((drawn, copies), evaluations):
+        steps.append([sys.executable, "-m", "armesh.cli.main", "evaluate", str(samples),
+                      "--reference", "procedural:100000:1", "--train", cache, "--no-fid",
+                      "--points", "64", "-o", str(evaluation)])
+    for step in steps:
+        proc = subprocess.run(step, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "heldout_seeds.py"),
+                           *map(str, evaluations)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    near, total = [], 0
+    for evaluation in evaluations:
+        row, = [line.split("|")[1:-1] for line in lines if line.startswith(f"| {evaluation} ")]
+        result = json.loads((evaluation / "evaluation.json").read_text())
+        novelty = result["novelty"]["training shapes"]
+        near.append(novelty["near_pct"] * novelty["n_samples"] / 100)
+        total += novelty["n_samples"]
+        assert row[2].strip() == f"{novelty['near_pct']:.1f}"
+        assert row[7].strip() == f"{result['rows'][-1]['1nna_cd_pct']:.1f}"
+    assert near[1] == 4  # the training shapes themselves
+    mean, = [line for line in lines if line.startswith("| **mean")]
+    assert f"**{(near[0] + near[1]) * 25 / 2:.1f} (" in mean
+    shares = re.findall(r"(\d+\.\d)% of (\d+)", lines[-1])
+    assert sum(int(n) for _, n in shares) == total
+    assert abs(sum(float(p) * int(n) / 100 for p, n in shares) - sum(near)) < 0.01
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / "heldout_seeds.py"), str(drawn)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "evaluation.json: no such file" in proc.stderr
