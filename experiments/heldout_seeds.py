@@ -39,8 +39,8 @@ def read_draw(eval_dir: Path, categories) -> dict:
     except FileNotFoundError:
         raise InputError(f"{path}: no such file (armesh evaluate ... -o {eval_dir})") from None
     except (ValueError, KeyError, IndexError, TypeError) as exc:
-        raise InputError(f"{path}: not an evaluation with --train ({type(exc).__name__}: "
-                         f"{exc})") from None
+        raise InputError(f"{path}: not what armesh evaluate --train writes, with a 100% "
+                         f"row ({type(exc).__name__}: {exc})") from None
     stops = json.loads((samples_dir / "samples.json").read_text())
     per_sample = novelty["per_sample"]
     if len(stops) != len(per_sample):

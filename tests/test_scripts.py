@@ -159,21 +159,22 @@ def test_heldout_seeds_tabulates_evaluated_draws(tmp_path, tiny_checkpoint):
                            *map(str, evaluations)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
-    near, total = [], 0
+    near_pct, near, total = [], 0.0, 0
     for evaluation in evaluations:
         row, = [line.split("|")[1:-1] for line in lines if line.startswith(f"| {evaluation} ")]
         result = json.loads((evaluation / "evaluation.json").read_text())
         novelty = result["novelty"]["training shapes"]
-        near.append(novelty["near_pct"] * novelty["n_samples"] / 100)
+        near_pct.append(novelty["near_pct"])
+        near += novelty["near_pct"] * novelty["n_samples"] / 100
         total += novelty["n_samples"]
         assert row[2].strip() == f"{novelty['near_pct']:.1f}"
         assert row[7].strip() == f"{result['rows'][-1]['1nna_cd_pct']:.1f}"
-    assert near[1] == 4  # the training shapes themselves
+    assert near_pct[1] == 100  # the training shapes themselves
     mean, = [line for line in lines if line.startswith("| **mean")]
-    assert f"**{(near[0] + near[1]) * 25 / 2:.1f} (" in mean
+    assert f"**{sum(near_pct) / 2:.1f} (" in mean
     shares = re.findall(r"(\d+\.\d)% of (\d+)", lines[-1])
     assert sum(int(n) for _, n in shares) == total
-    assert abs(sum(float(p) * int(n) / 100 for p, n in shares) - sum(near)) < 0.01
+    assert abs(sum(float(p) * int(n) / 100 for p, n in shares) - near) < 0.01
     proc = subprocess.run([sys.executable, str(EXPERIMENTS / "heldout_seeds.py"), str(drawn)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
