@@ -52,7 +52,6 @@ def read_draw(eval_dir: Path, categories) -> dict:
             "near_every": every["near_pct"], "cov": full["cov_cd_pct"],
             "mmd": full["mmd_cd_x1e3"], "nna": full["1nna_cd_pct"],
             "by_category": [by_group.get(c, float("nan")) for c in categories],
-            "eos": sum(s["stop"] == "eos" for s in stops),
             "samples": [(d["distance"] < threshold, s["stop"] == "eos")
                         for d, s in zip(per_sample, stops)]}
 
@@ -66,18 +65,18 @@ def table(names, draws, categories) -> list[str]:
     lines = [f"| draw | copies % | near % | near: {' / '.join(categories)} | near, every "
              "sequence % | COV % | MMD x1e3 | 1-NNA % | end at EOS |",
              "|---" * 9 + "|"]
-    for name, d in zip(names, draws):
+    eos = [sum(ended for _, ended in d["samples"]) for d in draws]
+    for name, d, ended in zip(names, draws, eos):
         lines.append(f"| {name} | {d['copies']:.1f} | {d['near']:.1f} | "
                      + " / ".join(f"{v:.1f}" for v in d["by_category"])
                      + f" | {d['near_every']:.1f} | {d['cov']:.1f} | {d['mmd']:.2f} | "
-                     f"{d['nna']:.1f} | {d['eos']} of {len(d['samples'])} |")
+                     f"{d['nna']:.1f} | {ended} of {len(d['samples'])} |")
     mean = {k: _mean_sd([d[k] for d in draws], 2 if k == "mmd" else 1) for k in FIELDS}
     per_category = " / ".join(f"{statistics.mean(d['by_category'][i] for d in draws):.1f}"
                               for i in range(len(categories)))
-    eos = statistics.mean(d["eos"] for d in draws)
     lines.append(f"| **mean (SD)** | {mean['copies']} | **{mean['near']}** | {per_category} | "
                  f"{mean['near_every']} | {mean['cov']} | {mean['mmd']} | {mean['nna']} | "
-                 f"{eos:.1f} |")
+                 f"{statistics.mean(eos):.1f} |")
     return lines
 
 

@@ -30,9 +30,10 @@ from armesh.model.checkpoint import read_checkpoint
 
 def offset_lengths(psc: PSC) -> np.ndarray:
     """(k,) |offset| of each of the k splits, in order."""
-    if not psc.splits:
-        return np.zeros(0)
-    return np.linalg.norm(np.array([s.offset for s in psc.splits], dtype=np.float64), axis=1)
+    arrays = psc.split_arrays()  # the loaded arrays themselves, no Split records made
+    offsets = (arrays.offset if arrays is not None
+               else np.array([s.offset for s in psc.splits], dtype=np.float64).reshape(-1, 3))
+    return np.linalg.norm(offsets, axis=1)
 
 
 def parse_ranges(text: str) -> list[tuple[int, int]] | None:
@@ -49,10 +50,10 @@ def parse_ranges(text: str) -> list[tuple[int, int]] | None:
 
 def medians_by_range(lengths: list[np.ndarray], ranges) -> list[tuple[float, int]]:
     """Per range, (median offset length, splits counted) over every sequence's splits
-    with an index in it; (nan, 0) where no sequence reaches it."""
+    with an index in it (at least one sequence); (nan, 0) where none reaches it."""
     out = []
     for lo, hi in ranges:
-        pooled = np.concatenate([a[lo:hi] for a in lengths]) if lengths else np.zeros(0)
+        pooled = np.concatenate([a[lo:hi] for a in lengths])
         out.append((float(np.median(pooled)) if len(pooled) else float("nan"), len(pooled)))
     return out
 
